@@ -1,0 +1,1 @@
+"""gonioflow.calibrate: not built yet (see the project's issues)."""

@@ -1,0 +1,1 @@
+"""The sample session bundled with gonioflow, written by ``gonioflow synth session``."""

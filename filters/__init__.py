@@ -1,0 +1,1 @@
+"""gonioflow.filters: not built yet (see the project's issues)."""

@@ -1,0 +1,189 @@
+"""The ``gonioflow`` command line.
+
+Every command exits 0 on success and 2 on bad input, printing one line
+``error: <file>: <what>[, <where>]`` and writing no output file. Commands are imported only when
+they run, so ``gonioflow --help`` starts fast.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import logging
+import sys
+from pathlib import Path
+
+import click
+
+from gonioflow import __version__
+from gonioflow.errors import InputError
+
+log = logging.getLogger("gonioflow")
+
+# command name -> "module:attribute" of a click command, imported on first use
+LAZY_COMMANDS = {
+    "synth": "gonioflow.cli_synth:synth",
+}
+
+
+class _Group(click.Group):
+    """A click group whose sub-commands are imported lazily."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted({*super().list_commands(ctx), *LAZY_COMMANDS})
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name in LAZY_COMMANDS:
+            module, attr = LAZY_COMMANDS[name].split(":")
+            return getattr(importlib.import_module(module), attr)
+        return super().get_command(ctx, name)
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, "--version", prog_name="gonioflow")
+@click.option("-v", "--verbose", count=True, help="More log output (-v info, -vv debug).")
+@click.option("-q", "--quiet", is_flag=True, help="Only errors.")
+def cli(verbose: int, quiet: bool) -> None:
+    """gonioflow: goniometer recordings to safe, validated rehabilitation-robot references."""
+    if quiet:
+        level = logging.ERROR
+    else:
+        level = {0: logging.WARNING, 1: logging.INFO}.get(verbose, logging.DEBUG)
+    logging.basicConfig(level=level, format="%(levelname)s: %(message)s", stream=sys.stderr)
+    log.setLevel(level)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point: run the CLI, turning refusals into ``error: ...`` and exit code 2."""
+    try:
+        cli.main(args=argv, prog_name="gonioflow", standalone_mode=False)
+    except InputError as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(2)
+    except click.exceptions.Abort:
+        click.echo("error: aborted", err=True)
+        sys.exit(130)
+    except click.ClickException as exc:
+        exc.show()
+        sys.exit(exc.exit_code)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except BrokenPipeError:  # `gonioflow ingest x --json | head`
+        sys.exit(0)
+    except Exception as exc:  # a bug, not bad input: say so in one line unless debugging
+        if log.isEnabledFor(logging.DEBUG):
+            raise
+        click.echo(f"error: internal error: {type(exc).__name__}: {exc} "
+                   "(a bug in gonioflow; run with -vv for the traceback)", err=True)
+        sys.exit(1)
+    sys.exit(0)
+
+
+@cli.command("ingest")
+@click.argument("file", type=click.Path(path_type=Path))
+@click.option("-o", "--output", type=click.Path(path_type=Path),
+              help="Export the samples: OUT.csv or OUT.parquet (needs pyarrow).")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON (stable keys).")
+@click.option("--units", type=click.Choice(["raw", "deg"]), default="raw", show_default=True,
+              help="Exported values: raw counts, or GONIO channels in nominal degrees "
+                   "(PLUX transfer function; a first look, not a calibration).")
+@click.option("--allow-truncated", is_flag=True,
+              help="Keep the complete rows when the last row is cut short.")
+def ingest_cmd(file: Path, output: Path | None, as_json: bool, units: str,
+               allow_truncated: bool) -> None:
+    """Read a recording (OpenSignals TXT/HDF5/EDF+, DataLOG text) and say what is inside.
+
+    Prints devices, channels (sensor, label, resolution), rate, duration, samples, dropped-sample
+    gaps and events. The file type is judged by content, not by extension.
+    """
+    from gonioflow.ingest import read_recording
+    from gonioflow.ingest.summary import format_summary, summarize
+
+    rec = read_recording(file, allow_truncated=allow_truncated)
+    if output is not None:
+        export_samples(rec, output, units=units)
+    summary = summarize(rec)
+    if as_json:
+        click.echo(json.dumps(summary, indent=2))
+    else:
+        click.echo(format_summary(summary))
+        if output is not None:
+            click.echo(f"samples written to {output}")
+
+
+def export_samples(rec: object, output: Path, *, units: str) -> None:
+    """Write a recording's samples to CSV or Parquet atomically (by the output's extension)."""
+    from gonioflow.atomic import atomic_path
+
+    suffix = output.suffix.lower()
+    if suffix not in (".csv", ".parquet"):
+        raise InputError(str(output), "output must end in .csv or .parquet")
+    if output.is_dir():
+        raise InputError(str(output), "is a directory; give a file name")
+    try:
+        frame = rec.to_dataframe(values=units)
+    except ValueError as exc:
+        raise InputError(rec.source, str(exc)) from None
+    if suffix == ".parquet":
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            raise InputError(str(output), "Parquet export needs pyarrow: "
+                             "pip install 'gonioflow[parquet]'") from None
+    with atomic_path(output) as tmp:
+        if suffix == ".csv":
+            frame.to_csv(tmp, index=False, float_format="%.6f" if units == "deg" else None)
+        else:
+            frame.to_parquet(tmp, index=False)
+
+
+@cli.command("demo")
+@click.option("-o", "--output", type=click.Path(path_type=Path), default=Path("gonioflow-demo"),
+              show_default=True, help="Folder for the demo's output.")
+def demo_cmd(output: Path) -> None:
+    """Run the pipeline on the session bundled in data/ and say where the results are.
+
+    Today that is the ingest stage: every recording of the bundled session is read, summarized
+    (written as <name>.summary.json) and exported as CSV in nominal degrees. Calibration, angles,
+    references and replay join the demo as their stages land.
+    """
+    from gonioflow.atomic import atomic_path, write_text_atomic
+    from gonioflow.ingest import read_recording
+    from gonioflow.ingest.summary import summarize
+
+    session = bundled_session_dir()
+    files = sorted(session.glob("*.txt"))
+    recordings = [f for f in files if not f.name.endswith("_EventsAnnotation.txt")]
+    if not recordings:
+        raise InputError(str(session), "no recordings in the bundled session")
+    if output.exists() and not output.is_dir():
+        raise InputError(str(output), "exists and is not a folder")
+    output.mkdir(parents=True, exist_ok=True)
+    for path in recordings:
+        rec = read_recording(path)
+        s = summarize(rec)
+        dev = s["devices"][0]
+        with atomic_path(output / f"{path.stem}.summary.json") as tmp:
+            tmp.write_text(json.dumps(s, indent=2))
+        export_samples(rec, output / f"{path.stem}_nominal_deg.csv", units="deg")
+        click.echo(
+            f"{path.name}: {len(dev['channels'])} channels at {dev['sampling_rate_hz']:g} Hz, "
+            f"{s['duration_s']:.1f} s, {len(s['events'])} events, "
+            f"{dev['gaps']['dropped_samples']} dropped samples"
+        )
+    write_text_atomic(output / "README.txt",
+                      "gonioflow demo output: per recording a summary (JSON) and its samples in "
+                      "nominal degrees (CSV).\nLater stages (calibration, angles, references, "
+                      "replay) will add their outputs here.\n")
+    click.echo(f"demo output in {output.resolve()}")
+
+
+def bundled_session_dir() -> Path:
+    """The folder of the sample session shipped with gonioflow (``data/session``)."""
+    from importlib.resources import files
+
+    return Path(str(files("gonioflow.data"))) / "session"
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,142 @@
+"""gonioflow.ingest: read any supported recording into one :class:`~gonioflow.recording.Recording`.
+
+Formats, told apart by content (not extension): OpenSignals text (.txt), OpenSignals HDF5 (.h5),
+OpenSignals EDF+ exports (rescaled, flagged as such), and Biometrics DataLOG text exports.
+The parsers take bytes; :func:`read_recording` is the one function here that opens a path, and it
+also picks up an ``<name>_EventsAnnotation.txt`` sidecar beside the file.
+
+Examples
+--------
+>>> from gonioflow.ingest import read_recording          # doctest: +SKIP
+>>> rec = read_recording("session/calibration.txt")     # doctest: +SKIP
+>>> rec.devices[0].channels[0].sensor                   # doctest: +SKIP
+'GONIO'
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from gonioflow.errors import InputError
+from gonioflow.ingest.detect import detect_format
+from gonioflow.ingest.events import digital_events, parse_annotations, rising_edges
+from gonioflow.ingest.nseq import sample_index_from_nseq
+from gonioflow.ingest.transfer import (
+    nominal_counts_per_deg,
+    nominal_gonio_counts,
+    nominal_gonio_deg,
+)
+from gonioflow.recording import Recording
+
+__all__ = [
+    "detect_format",
+    "digital_events",
+    "nominal_counts_per_deg",
+    "nominal_gonio_counts",
+    "nominal_gonio_deg",
+    "parse_annotations",
+    "parse_recording",
+    "read_recording",
+    "rising_edges",
+    "sample_index_from_nseq",
+]
+
+
+def parse_recording(data: bytes, *, source: str, allow_truncated: bool = False) -> Recording:
+    """Parse a recording held in memory, whatever its format.
+
+    Parameters
+    ----------
+    data : bytes
+        The file's content.
+    source : str
+        Its name, for messages and metadata.
+    allow_truncated : bool
+        Keep the complete rows of a text recording whose last row is cut short.
+
+    Returns
+    -------
+    Recording
+
+    Raises
+    ------
+    InputError
+        Unknown or malformed content.
+
+    Examples
+    --------
+    >>> parse_recording(b"", source="x.txt")
+    Traceback (most recent call last):
+    ...
+    gonioflow.errors.InputError: x.txt: empty file
+    """
+    kind = detect_format(data[:4096])
+    if kind == "empty" or not data.strip():
+        raise InputError(source, "empty file")
+    if kind == "opensignals-txt":
+        from gonioflow.ingest.opensignals_txt import parse_opensignals_txt
+
+        return parse_opensignals_txt(data, source=source, allow_truncated=allow_truncated)
+    if kind == "opensignals-h5":
+        from gonioflow.ingest.opensignals_h5 import parse_opensignals_h5
+
+        return parse_opensignals_h5(data, source=source)
+    if kind == "edf+":
+        from gonioflow.ingest.edf import parse_edf
+
+        return parse_edf(data, source=source)
+    if kind == "datalog-txt":
+        from gonioflow.ingest.datalog import parse_datalog_txt
+
+        return parse_datalog_txt(data, source=source, allow_truncated=allow_truncated)
+    if kind == "datalog-binary":
+        raise InputError(
+            source, "Biometrics DataLOG binary (.log) is not read; export it as text from DataLOG"
+        )
+    if kind == "binary":
+        raise InputError(source, "binary content of no known recording format")
+    raise InputError(
+        source, "unknown file type (not OpenSignals TXT/HDF5/EDF+ nor a DataLOG text export)"
+    )
+
+
+def read_recording(path: str | Path, *, allow_truncated: bool = False) -> Recording:
+    """Read a recording from a file, and its ``_EventsAnnotation.txt`` sidecar if present.
+
+    Parameters
+    ----------
+    path : str or Path
+        The recording.
+    allow_truncated : bool
+        Keep the complete rows of a text recording whose last row is cut short.
+
+    Returns
+    -------
+    Recording
+        Its ``events`` hold the digital-input edges and, after them, any sidecar annotations.
+
+    Raises
+    ------
+    InputError
+        Missing path, a directory, unreadable or malformed content.
+    """
+    path = Path(path)
+    source = str(path)
+    if not path.exists():
+        raise InputError(source, "no such file")
+    if path.is_dir():
+        raise InputError(source, "is a directory, not a recording")
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise InputError(source, f"cannot be read ({exc.strerror})") from None
+    rec = parse_recording(data, source=source, allow_truncated=allow_truncated)
+    sidecar = path.with_name(f"{path.stem}_EventsAnnotation.txt")
+    if sidecar.is_file():
+        try:
+            text = sidecar.read_text(encoding="utf-8", errors="replace")
+        except OSError as exc:
+            raise InputError(str(sidecar), f"cannot be read ({exc.strerror})") from None
+        rec.events = rec.events + parse_annotations(text, source=str(sidecar))
+        rec.notes.append(f"annotations read from {sidecar.name}")
+    return rec

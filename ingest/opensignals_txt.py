@@ -1,0 +1,370 @@
+"""OpenSignals text files (.txt): one or several devices side by side.
+
+Layout (checked on real files)::
+
+    # OpenSignals Text File Format            (newer BITalino files: "... Format. Version 1")
+    # {"<device>": {...header...}, ...}       (one JSON object, one key per device)
+    # EndOfHeader
+    <tab-separated integers, usually with a trailing tab>
+
+Each device's columns stand side by side in ``position`` order. biosignalsplux-style devices
+(biosignalsplux, channeller, ...) write ``nSeq, DI, <one per analog channel>``; BITalino writes
+``nSeq, I1, I2, O1, O2, A1..A6``. Columns are mapped through the header's ``column`` list (analog
+column names are user-edited labels: never parsed). ``resolution`` has one entry per analog channel
+on biosignalsplux and one per column on BITalino.
+
+The data rows are parsed in one pass by pandas' C tokenizer; only when that pass finds a problem
+does a line-by-line pass run, to name the first bad line.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from gonioflow.errors import InputError
+from gonioflow.ingest.events import digital_events
+from gonioflow.ingest.nseq import counter_bits, sample_index_from_nseq
+from gonioflow.recording import Channel, Device, Recording
+
+DIGITAL_COLUMNS = ("DI", "I1", "I2", "O1", "O2")
+SUPPORTED_RESOLUTIONS = (1, 4, 6, 8, 10, 12, 16, 24)
+SUPPORTED_ANALOG_RESOLUTIONS = (6, 8, 10, 12, 16, 24)
+
+
+@dataclass
+class _Layout:
+    """Where one device's columns are in the file and what they hold."""
+
+    name: str
+    family: str
+    rate_hz: float
+    first_col: int
+    columns: list[str]
+    nseq_col: int
+    digital_cols: dict[str, int]
+    analog_cols: list[int]
+    channels: list[Channel]
+    position: int
+    meta: dict
+
+
+def parse_opensignals_txt(
+    data: bytes, *, source: str, allow_truncated: bool = False
+) -> Recording:
+    """Parse the bytes of an OpenSignals text file into a :class:`Recording`.
+
+    Parameters
+    ----------
+    data : bytes
+        The whole file.
+    source : str
+        Its path or name, for messages and metadata.
+    allow_truncated : bool
+        Keep the complete rows when the last row is cut short (the recording was interrupted),
+        instead of refusing the file. The number of rows dropped goes into ``notes``.
+
+    Returns
+    -------
+    Recording
+
+    Raises
+    ------
+    InputError
+        On anything malformed; the message names the line.
+
+    Examples
+    --------
+    >>> text = ('# OpenSignals Text File Format\\n# {"AA": {"sensor": ["GONIO"], "label": ["knee"],'
+    ...         ' "column": ["nSeq", "DI", "knee"], "channels": [1], "sampling rate": 1000,'
+    ...         ' "resolution": [16], "device": "biosignalsplux", "position": 0}}\\n'
+    ...         '# EndOfHeader\\n0\\t0\\t32768\\t\\n1\\t1\\t32800\\t\\n')
+    >>> rec = parse_opensignals_txt(text.encode(), source="x.txt")
+    >>> rec.devices[0].samples[:, 0].tolist(), [e.row for e in rec.events]
+    ([32768, 32800], [1])
+    """
+    header, body, body_line = _split_header(data, source)
+    layouts = _layouts(header, source)
+    n_cols = sum(len(lay.columns) for lay in layouts)
+    notes: list[str] = []
+
+    body, dropped = _handle_truncation(body, n_cols, body_line, source, allow_truncated)
+    if dropped:
+        notes.append("the last row was truncated and dropped (--allow-truncated)")
+    if not body.strip():
+        raise InputError(source, "header only: no data rows", f"line {body_line}")
+
+    values = _parse_rows(body, n_cols, body_line, source)
+    devices = [_device(lay, values, body_line, source) for lay in layouts]
+    first = layouts[0].meta
+    events = sorted(
+        (e for dev in devices for e in digital_events(dev)), key=lambda e: (e.time_s, e.device)
+    )
+    return Recording(
+        devices=devices,
+        format="opensignals-txt",
+        source=source,
+        date=_str_or_none(first.get("date")),
+        time=_str_or_none(first.get("time")),
+        events=events,
+        notes=notes,
+        header=header,
+    )
+
+
+def _str_or_none(value: object) -> str | None:
+    return None if value is None else str(value)
+
+
+def _split_header(data: bytes, source: str) -> tuple[dict, bytes, int]:
+    """The parsed JSON header, the body bytes, and the 1-based line number of the first row."""
+    marker = data.find(b"# EndOfHeader")
+    if marker < 0:
+        raise InputError(source, "missing '# EndOfHeader' line (not a complete OpenSignals header)")
+    end = data.find(b"\n", marker)
+    end = len(data) if end < 0 else end + 1
+    try:
+        head_lines = data[:marker].decode("utf-8").splitlines()
+    except UnicodeDecodeError as exc:
+        raise InputError(source, "header is not valid UTF-8 text", "line 1") from exc
+    json_line = None
+    for number, line in enumerate(head_lines, start=1):
+        if line.startswith("# {") or line.startswith("#{"):
+            json_line = (number, line.lstrip("#").strip())
+            break
+    if json_line is None:
+        raise InputError(source, "no JSON header line ('# {...}') before '# EndOfHeader'")
+    number, text = json_line
+    try:
+        header = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(source, f"invalid JSON header ({exc.msg} at column {exc.pos + 3})",
+                         f"line {number}") from exc
+    if not isinstance(header, dict) or not header or not all(
+        isinstance(v, dict) for v in header.values()
+    ):
+        raise InputError(source, "JSON header must map each device to its settings",
+                         f"line {number}")
+    body_line = data[:end].count(b"\n") + 1
+    return header, data[end:], body_line
+
+
+def _layouts(header: dict, source: str) -> list[_Layout]:
+    """Column layout of every device, in position order."""
+    items = list(header.items())
+    order = sorted(range(len(items)), key=lambda i: (_position(items[i][1], i), i))
+    layouts = []
+    first_col = 0
+    for i in order:
+        name, meta = items[i]
+        lay = _layout(str(name), meta, first_col, _position(meta, i), source)
+        layouts.append(lay)
+        first_col += len(lay.columns)
+    return layouts
+
+
+def _position(meta: dict, default: int) -> int:
+    try:
+        return int(meta.get("position", default))
+    except (TypeError, ValueError):
+        return default
+
+
+def _layout(name: str, meta: dict, first_col: int, position: int, source: str) -> _Layout:
+    where = f"device {name}"
+    family = str(meta.get("device", "unknown"))
+    columns = meta.get("column")
+    if not isinstance(columns, list) or not columns or "nSeq" not in columns:
+        raise InputError(source, "unknown device layout: no 'column' list with nSeq", where)
+    columns = [str(c) for c in columns]
+    rate = meta.get("sampling rate")
+    try:
+        rate_hz = float(rate)
+    except (TypeError, ValueError):
+        raise InputError(source, f"sampling rate {rate!r} is not a number", where) from None
+    if not np.isfinite(rate_hz) or rate_hz <= 0:
+        raise InputError(source, f"sampling rate {rate!r} must be > 0", where)
+
+    digital_cols = {c: j for j, c in enumerate(columns) if c in DIGITAL_COLUMNS}
+    analog_cols = [j for j, c in enumerate(columns) if c != "nSeq" and c not in DIGITAL_COLUMNS]
+    n_analog = len(analog_cols)
+    sensors = meta.get("sensor", [])
+    labels = meta.get("label", [])
+    numbers = meta.get("channels", [])
+    for key, lst in (("sensor", sensors), ("label", labels), ("channels", numbers)):
+        if not isinstance(lst, list) or len(lst) != n_analog:
+            raise InputError(
+                source,
+                f"unknown device layout: {n_analog} analog columns but '{key}' lists "
+                f"{len(lst) if isinstance(lst, list) else 'none'}",
+                where,
+            )
+    resolution = meta.get("resolution", [])
+    if not isinstance(resolution, list):
+        raise InputError(source, "unknown device layout: 'resolution' is not a list", where)
+    if len(resolution) == len(columns):  # BITalino: one per column
+        analog_res = [resolution[j] for j in analog_cols]
+    elif len(resolution) == n_analog:  # biosignalsplux: one per analog channel
+        analog_res = resolution
+    else:
+        raise InputError(
+            source,
+            f"unknown device layout: {len(resolution)} resolutions for {len(columns)} columns "
+            f"({n_analog} analog)",
+            where,
+        )
+    specials = meta.get("special", [])
+    if not isinstance(specials, list) or len(specials) != n_analog:
+        specials = [{}] * n_analog
+    channels = []
+    for k in range(n_analog):
+        res = analog_res[k]
+        if not isinstance(res, int) or res not in SUPPORTED_ANALOG_RESOLUTIONS:
+            raise InputError(
+                source,
+                f"unsupported resolution {res!r} bits (supported: "
+                f"{', '.join(map(str, SUPPORTED_ANALOG_RESOLUTIONS))})",
+                f"{where}, channel {labels[k]}",
+            )
+        try:
+            number = int(numbers[k])
+        except (TypeError, ValueError):
+            raise InputError(source, f"channel number {numbers[k]!r} is not an integer",
+                             where) from None
+        special = specials[k] if isinstance(specials[k], dict) else {}
+        channels.append(Channel(number, str(labels[k]), str(sensors[k]), res, special=special))
+    return _Layout(
+        name=name, family=family, rate_hz=rate_hz, first_col=first_col, columns=columns,
+        nseq_col=columns.index("nSeq"), digital_cols=digital_cols, analog_cols=analog_cols,
+        channels=channels, position=position, meta=meta,
+    )
+
+
+def _handle_truncation(
+    body: bytes, n_cols: int, body_line: int, source: str, allow: bool
+) -> tuple[bytes, int]:
+    """Drop (or refuse) a last row cut short: the file ends inside a row, without its newline."""
+    trimmed = body.rstrip(b" \r\n")
+    if not trimmed or body.endswith(b"\n"):
+        return body, 0
+    cut = trimmed.rfind(b"\n") + 1
+    last = trimmed[cut:]
+    fields = [f for f in last.replace(b"\r", b"").split(b"\t") if f.strip()]
+    prev_end = trimmed.rfind(b"\n", 0, max(cut - 1, 0))
+    previous = trimmed[prev_end + 1 : max(cut - 1, 0)].rstrip(b"\r")
+    trailing_tab_style = previous.endswith(b"\t")
+    complete = len(fields) == n_cols and (last.endswith(b"\t") or not trailing_tab_style)
+    if complete:
+        return body, 0
+    line = body_line + trimmed[:cut].count(b"\n")
+    if not allow:
+        raise InputError(
+            source,
+            f"last row is truncated ({len(fields)} of {n_cols} values, no end of line); "
+            "--allow-truncated keeps the complete rows",
+            f"line {line}",
+        )
+    return trimmed[:cut], 1
+
+
+def _parse_rows(body: bytes, n_cols: int, body_line: int, source: str) -> np.ndarray:
+    """All data rows as an int64 array of shape (n_rows, n_cols); refuses the first bad line."""
+    import pandas as pd
+
+    try:
+        frame = pd.read_csv(
+            io.BytesIO(body), sep="\t", header=None, names=list(range(n_cols + 1)),
+            dtype={j: np.int64 for j in range(n_cols)}, quoting=csv.QUOTE_NONE,
+            skip_blank_lines=True, engine="c", na_filter=True,
+        )
+    except (ValueError, pd.errors.ParserError, OverflowError):
+        _diagnose(body, n_cols, body_line, source)
+        raise InputError(source, "data rows could not be parsed as integers") from None
+    extra = frame[n_cols]
+    if extra.notna().any():
+        _diagnose(body, n_cols, body_line, source)
+    if frame.shape[0] and _has_blank_lines_inside(body):
+        _diagnose(body, n_cols, body_line, source)
+    return frame.iloc[:, :n_cols].to_numpy(dtype=np.int64)
+
+
+def _has_blank_lines_inside(body: bytes) -> bool:
+    """A blank line between data rows (pandas would skip it silently)."""
+    inner = body.strip(b"\r\n")
+    return b"\n\n" in inner or b"\n\r\n" in inner
+
+
+def _diagnose(body: bytes, n_cols: int, body_line: int, source: str) -> None:
+    """Walk the rows one by one and raise on the first bad one."""
+    lines = body.split(b"\n")
+    last_content = max((i for i, raw in enumerate(lines) if raw.strip()), default=-1)
+    for offset, raw in enumerate(lines):
+        number = body_line + offset
+        text = raw.rstrip(b"\r")
+        if not text.strip():
+            if offset < last_content:
+                raise InputError(source, "blank line between data rows", f"line {number}")
+            continue
+        fields = text.split(b"\t")
+        if fields and fields[-1] == b"":
+            fields = fields[:-1]
+        if len(fields) != n_cols:
+            raise InputError(
+                source, f"row has {len(fields)} columns, expected {n_cols}", f"line {number}"
+            )
+        for col, field in enumerate(fields, start=1):
+            token = field.strip()
+            if not token.isdigit():
+                shown = token.decode("utf-8", "replace")[:20]
+                if token.lstrip(b"-").isdigit():
+                    what = f"negative value {shown!r} (raw samples are unsigned)"
+                else:
+                    what = f"non-integer value {shown!r}"
+                raise InputError(source, what, f"line {number}, column {col}")
+
+
+def _device(lay: _Layout, values: np.ndarray, body_line: int, source: str) -> Device:
+    """Cut one device's columns out of the row array and check their ranges."""
+    block = values[:, lay.first_col : lay.first_col + len(lay.columns)]
+    where = f"device {lay.name}"
+
+    def check(col: int, lo: int, hi: int, what: str) -> None:
+        column = block[:, col]
+        bad = np.flatnonzero((column < lo) | (column > hi))
+        if bad.size:
+            row = int(bad[0])
+            raise InputError(
+                source,
+                f"{what} value {int(column[row])} outside {lo}..{hi}",
+                f"{where}, line {body_line + row}",
+            )
+
+    nseq = block[:, lay.nseq_col].copy()
+    bits = counter_bits(lay.family, nseq)
+    check(lay.nseq_col, 0, (1 << bits) - 1 if bits else np.iinfo(np.int64).max, "nSeq")
+    for line, col in lay.digital_cols.items():
+        check(col, 0, 1, line)
+    for ch, col in zip(lay.channels, lay.analog_cols, strict=True):
+        check(col, 0, ch.adc_max, f"channel {ch.label} ({ch.resolution_bits}-bit ADC)")
+    try:
+        index = sample_index_from_nseq(nseq, bits=bits)
+    except ValueError as exc:
+        raise InputError(source, str(exc), where) from None
+    meta = {k: v for k, v in lay.meta.items() if k not in ("column", "label", "sensor")}
+    return Device(
+        name=lay.name,
+        family=lay.family,
+        sampling_rate_hz=lay.rate_hz,
+        channels=lay.channels,
+        samples=np.ascontiguousarray(block[:, lay.analog_cols]),
+        sample_index=index,
+        nseq=nseq,
+        nseq_bits=bits,
+        digital={line: block[:, col].copy() for line, col in lay.digital_cols.items()},
+        position=lay.position,
+        metadata=meta,
+    )

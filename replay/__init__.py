@@ -1,0 +1,1 @@
+"""gonioflow.replay: not built yet (see the project's issues)."""

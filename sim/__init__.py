@@ -1,0 +1,1 @@
+"""gonioflow.sim: not built yet (see the project's issues)."""

@@ -1,0 +1,1 @@
+"""gonioflow.trajectories: not built yet (see the project's issues)."""

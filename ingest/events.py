@@ -103,7 +103,8 @@ def parse_annotations(text: str, *, source: str) -> list[Event]:
         except ValueError:
             if number == 1:  # a header row without '#'
                 continue
-            raise InputError(source, "annotation START/END is not a number", f"line {number}")
+            raise InputError(source, "annotation START/END is not a number",
+                             f"line {number}") from None
         if not (np.isfinite(start_s) and np.isfinite(end_s)) or end_s < start_s or start_s < 0:
             raise InputError(source, f"annotation interval {start_s}..{end_s} s is not valid",
                              f"line {number}")

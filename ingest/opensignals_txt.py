@@ -25,10 +25,10 @@ import json
 from dataclasses import dataclass
 
 import numpy as np
-
-from gonioflow.errors import InputError
 from gonioflow.ingest.events import digital_events
 from gonioflow.ingest.nseq import counter_bits, sample_index_from_nseq
+
+from gonioflow.errors import InputError
 from gonioflow.recording import Channel, Device, Recording
 
 DIGITAL_COLUMNS = ("DI", "I1", "I2", "O1", "O2")
@@ -94,7 +94,7 @@ def parse_opensignals_txt(
 
     body, dropped = _handle_truncation(body, n_cols, body_line, source, allow_truncated)
     if dropped:
-        notes.append("the last row was truncated and dropped (--allow-truncated)")
+        notes.append(f"{dropped} truncated last row dropped (--allow-truncated)")
     if not body.strip():
         raise InputError(source, "header only: no data rows", f"line {body_line}")
 
@@ -319,12 +319,11 @@ def _diagnose(body: bytes, n_cols: int, body_line: int, source: str) -> None:
         for col, field in enumerate(fields, start=1):
             token = field.strip()
             if not token.isdigit():
-                shown = token.decode("utf-8", "replace")[:20]
                 if token.lstrip(b"-").isdigit():
-                    what = f"negative value {shown!r} (raw samples are unsigned)"
-                else:
-                    what = f"non-integer value {shown!r}"
-                raise InputError(source, what, f"line {number}, column {col}")
+                    continue  # an integer: its range is checked per channel afterwards
+                shown = token.decode("utf-8", "replace")[:20]
+                raise InputError(source, f"non-integer value {shown!r}",
+                                 f"line {number}, column {col}")
 
 
 def _device(lay: _Layout, values: np.ndarray, body_line: int, source: str) -> Device:

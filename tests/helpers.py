@@ -1,0 +1,43 @@
+"""Shared test helpers: where the real sample recordings are, and how to build small files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+SAMPLES = Path(__file__).resolve().parents[1].parent / "shared" / "samples" / "opensignals"
+
+
+def sample(name: str) -> Path:
+    """Path of a real sample recording; skips the test where ../shared is absent."""
+    path = SAMPLES / name
+    if not path.is_file():
+        pytest.skip(f"sample {name} not available (../shared absent)")
+    return path
+
+
+def opensignals_text(devices: dict, rows: list[list[int]] | str, *, first_line: str = "",
+                     trailing_tab: bool = True) -> bytes:
+    """An OpenSignals text file from a header dict and integer rows (or raw body text)."""
+    head = first_line or "# OpenSignals Text File Format"
+    text = f"{head}\n# {json.dumps(devices)}\n# EndOfHeader\n"
+    if isinstance(rows, str):
+        return (text + rows).encode()
+    end = "\t\n" if trailing_tab else "\n"
+    return (text + "".join("\t".join(map(str, r)) + end for r in rows)).encode()
+
+
+def plux_header(name: str = "00:07:80:00:00:01", labels: tuple[str, ...] = ("CH1", "CH2"),
+                rate: float = 1000, resolution: int = 16, position: int = 0,
+                device: str = "biosignalsplux", sensor: str = "GONIO") -> dict:
+    """The header of one biosignalsplux-style device."""
+    n = len(labels)
+    return {
+        "sensor": [sensor] * n, "device name": name, "column": ["nSeq", "DI", *labels],
+        "sync interval": 2, "time": "10:2:3.45", "comments": "", "channels": list(range(1, n + 1)),
+        "mode": 0, "digital IO": [0, 1], "firmware version": 772, "device": device,
+        "position": position, "sampling rate": rate, "label": list(labels),
+        "resolution": [resolution] * n, "date": "2026-1-2", "special": [{}] * n,
+    }

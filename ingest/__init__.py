@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from gonioflow.errors import InputError
 from gonioflow.ingest.detect import detect_format
 from gonioflow.ingest.events import digital_events, parse_annotations, rising_edges
 from gonioflow.ingest.nseq import sample_index_from_nseq
@@ -25,8 +26,6 @@ from gonioflow.ingest.transfer import (
     nominal_gonio_counts,
     nominal_gonio_deg,
 )
-
-from gonioflow.errors import InputError
 from gonioflow.recording import Recording
 
 __all__ = [

@@ -25,10 +25,10 @@ import json
 from dataclasses import dataclass
 
 import numpy as np
-from gonioflow.ingest.events import digital_events
-from gonioflow.ingest.nseq import counter_bits, sample_index_from_nseq
 
 from gonioflow.errors import InputError
+from gonioflow.ingest.events import digital_events
+from gonioflow.ingest.nseq import counter_bits, sample_index_from_nseq
 from gonioflow.recording import Channel, Device, Recording
 
 DIGITAL_COLUMNS = ("DI", "I1", "I2", "O1", "O2")

@@ -6,10 +6,10 @@ import json
 
 import numpy as np
 import pytest
-from gonioflow.ingest import parse_recording, read_recording
 from helpers import opensignals_text, plux_header, sample
 
 from gonioflow.errors import InputError
+from gonioflow.ingest import parse_recording, read_recording
 
 
 def _loadtxt(path):

@@ -68,7 +68,8 @@ def _looks_like_edf(head: bytes) -> bool:
         fixed = head[:256].decode("ascii")
     except UnicodeDecodeError:
         return False
-    return fixed[236:244].strip().isdigit() and fixed[252:256].strip().isdigit()
+    records = fixed[236:244].strip()  # -1 while a recorder is still writing
+    return (records.isdigit() or records == "-1") and fixed[252:256].strip().isdigit()
 
 
 def _looks_like_datalog(text: str) -> bool:

@@ -22,6 +22,8 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,18 +89,18 @@ def parse_opensignals_txt(
     >>> rec.devices[0].samples[:, 0].tolist(), [e.row for e in rec.events]
     ([32768, 32800], [1])
     """
-    header, body, body_line = _split_header(data, source)
+    header, start, body_line = _split_header(data, source)
     layouts = _layouts(header, source)
     n_cols = sum(len(lay.columns) for lay in layouts)
     notes: list[str] = []
 
-    body, dropped = _handle_truncation(body, n_cols, body_line, source, allow_truncated)
+    stop, dropped = _handle_truncation(data, start, n_cols, body_line, source, allow_truncated)
     if dropped:
         notes.append(f"{dropped} truncated last row dropped (--allow-truncated)")
-    if not body.strip():
+    if stop <= start or data[start:stop].isspace():
         raise InputError(source, "header only: no data rows", f"line {body_line}")
 
-    values = _parse_rows(body, n_cols, body_line, source)
+    values = _parse_rows(data, start, stop, n_cols, body_line, source)
     devices = [_device(lay, values, body_line, source) for lay in layouts]
     first = layouts[0].meta
     events = sorted(
@@ -120,8 +122,8 @@ def _str_or_none(value: object) -> str | None:
     return None if value is None else str(value)
 
 
-def _split_header(data: bytes, source: str) -> tuple[dict, bytes, int]:
-    """The parsed JSON header, the body bytes, and the 1-based line number of the first row."""
+def _split_header(data: bytes, source: str) -> tuple[dict, int, int]:
+    """The parsed JSON header, the body's offset, and the 1-based line number of the first row."""
     marker = data.find(b"# EndOfHeader")
     if marker < 0:
         raise InputError(source, "missing '# EndOfHeader' line (not a complete OpenSignals header)")
@@ -150,7 +152,7 @@ def _split_header(data: bytes, source: str) -> tuple[dict, bytes, int]:
         raise InputError(source, "JSON header must map each device to its settings",
                          f"line {number}")
     body_line = data[:end].count(b"\n") + 1
-    return header, data[end:], body_line
+    return header, end, body_line
 
 
 def _layouts(header: dict, source: str) -> list[_Layout]:
@@ -245,12 +247,20 @@ def _layout(name: str, meta: dict, first_col: int, position: int, source: str) -
 
 
 def _handle_truncation(
-    body: bytes, n_cols: int, body_line: int, source: str, allow: bool
-) -> tuple[bytes, int]:
-    """Drop (or refuse) a last row cut short: the file ends inside a row, without its newline."""
+    data: bytes, start: int, n_cols: int, body_line: int, source: str, allow: bool
+) -> tuple[int, int]:
+    """Where the rows end, and how many rows were dropped.
+
+    A last row cut short (the file ends inside a row, without its newline) is refused, or
+    dropped when allowed.
+    """
+    if len(data) <= start or data.endswith(b"\n"):
+        return len(data), 0
+    tail_from = max(start, data.rfind(b"\n", start, len(data) - 1) - 4096)
+    body = data[tail_from:]  # the last rows are enough to judge the last one
     trimmed = body.rstrip(b" \r\n")
-    if not trimmed or body.endswith(b"\n"):
-        return body, 0
+    if not trimmed:
+        return len(data), 0
     cut = trimmed.rfind(b"\n") + 1
     last = trimmed[cut:]
     fields = [f for f in last.replace(b"\r", b"").split(b"\t") if f.strip()]
@@ -259,8 +269,8 @@ def _handle_truncation(
     trailing_tab_style = previous.endswith(b"\t")
     complete = len(fields) == n_cols and (last.endswith(b"\t") or not trailing_tab_style)
     if complete:
-        return body, 0
-    line = body_line + trimmed[:cut].count(b"\n")
+        return len(data), 0
+    line = body_line + data[start : tail_from + cut].count(b"\n")
     if not allow:
         raise InputError(
             source,
@@ -268,34 +278,85 @@ def _handle_truncation(
             "--allow-truncated keeps the complete rows",
             f"line {line}",
         )
-    return trimmed[:cut], 1
+    return tail_from + cut, 1
 
 
-def _parse_rows(body: bytes, n_cols: int, body_line: int, source: str) -> np.ndarray:
-    """All data rows as an int64 array of shape (n_rows, n_cols); refuses the first bad line."""
+CHUNK_BYTES = 2_000_000  # rows are tokenized in chunks of about this size, in threads
+
+
+def _parse_rows(
+    data: bytes, start: int, stop: int, n_cols: int, body_line: int, source: str
+) -> np.ndarray:
+    """All data rows as an int64 array of shape (n_cols, n_rows); refuses the first bad line.
+
+    Column-major, so that each channel is contiguous in memory (range checks and the
+    per-channel arrays of :class:`Device` read it at full speed). The rows are cut at line ends
+    into chunks tokenized by pandas' C parser in threads (it releases the GIL); each chunk is
+    copied into the output as soon as it is parsed, so memory stays near the output's size.
+    A chunk that fails sends the whole body to :func:`_diagnose`, which names the first bad
+    line of the file.
+    """
+    end = stop
+    while end > start and data[end - 1 : end] in (b"\n", b"\r"):
+        end -= 1
+    if end < stop - 2:  # several blank lines at the end: they are not rows
+        stop = end + 1
+    size = stop - start
+    n_chunks = max(1, min(size // CHUNK_BYTES, 256))
+    cuts = [start]
+    for k in range(1, n_chunks):
+        nl = data.find(b"\n", max(cuts[-1], start + size * k // n_chunks), stop)
+        if nl < 0 or nl + 1 >= stop:
+            break
+        cuts.append(nl + 1)
+    cuts.append(stop)
+    spans = list(zip(cuts[:-1], cuts[1:], strict=True))
+    # every chunk but the last ends with a line end: its row count is its count of line ends
+    counts = [data.count(b"\n", a, b) for a, b in spans]
+    if not data.endswith(b"\n", start, stop):
+        counts[-1] += 1
+    out = np.empty((n_cols, sum(counts)), dtype=np.int64)
+
+    def parse(span: tuple[int, int]):
+        return _read_chunk(data[span[0] : span[1]], n_cols)
+
+    row = 0
+    clean = True
+    with ThreadPoolExecutor(min(os.cpu_count() or 1, 4, len(spans))) as pool:
+        for frame, count in zip(pool.map(parse, spans), counts, strict=True):
+            if frame is None or len(frame) != count:
+                clean = False
+                continue
+            if clean:
+                for j in range(n_cols):
+                    out[j, row : row + count] = frame[j].to_numpy()
+            row += count
+            del frame
+    if not clean:
+        _diagnose(data[start:stop], n_cols, body_line, source)
+        raise InputError(source, "data rows could not be parsed as integers")
+    return out
+
+
+def _read_chunk(part: bytes, n_cols: int):
+    """One chunk of rows as a DataFrame of int64 columns 0..n_cols-1, or None if it is not clean.
+
+    Column ``n_cols`` catches the empty field after the trailing tab; a value there, a missing
+    value (NaN), a blank line or a non-integer makes the chunk unclean.
+    """
     import pandas as pd
 
     try:
         frame = pd.read_csv(
-            io.BytesIO(body), sep="\t", header=None, names=list(range(n_cols + 1)),
+            io.BytesIO(part), sep="\t", header=None, names=list(range(n_cols + 1)),
             dtype={j: np.int64 for j in range(n_cols)}, quoting=csv.QUOTE_NONE,
-            skip_blank_lines=True, engine="c", na_filter=True,
+            skip_blank_lines=False, engine="c",
         )
     except (ValueError, pd.errors.ParserError, OverflowError):
-        _diagnose(body, n_cols, body_line, source)
-        raise InputError(source, "data rows could not be parsed as integers") from None
-    extra = frame[n_cols]
-    if extra.notna().any():
-        _diagnose(body, n_cols, body_line, source)
-    if frame.shape[0] and _has_blank_lines_inside(body):
-        _diagnose(body, n_cols, body_line, source)
-    return frame.iloc[:, :n_cols].to_numpy(dtype=np.int64)
-
-
-def _has_blank_lines_inside(body: bytes) -> bool:
-    """A blank line between data rows (pandas would skip it silently)."""
-    inner = body.strip(b"\r\n")
-    return b"\n\n" in inner or b"\n\r\n" in inner
+        return None
+    if frame[n_cols].notna().any():
+        return None
+    return frame
 
 
 def _diagnose(body: bytes, n_cols: int, body_line: int, source: str) -> None:
@@ -326,13 +387,20 @@ def _diagnose(body: bytes, n_cols: int, body_line: int, source: str) -> None:
                                  f"line {number}, column {col}")
 
 
+def _rows(block: np.ndarray, cols: list[int]) -> np.ndarray:
+    """``block[cols]`` transposed to (n_rows, n_cols): a view when the columns are adjacent."""
+    if cols and cols == list(range(cols[0], cols[-1] + 1)):
+        return block[cols[0] : cols[-1] + 1].T
+    return block[cols].T
+
+
 def _device(lay: _Layout, values: np.ndarray, body_line: int, source: str) -> Device:
     """Cut one device's columns out of the row array and check their ranges."""
-    block = values[:, lay.first_col : lay.first_col + len(lay.columns)]
+    block = values[lay.first_col : lay.first_col + len(lay.columns)]
     where = f"device {lay.name}"
 
     def check(col: int, lo: int, hi: int, what: str) -> None:
-        column = block[:, col]
+        column = block[col]
         bad = np.flatnonzero((column < lo) | (column > hi))
         if bad.size:
             row = int(bad[0])
@@ -342,7 +410,7 @@ def _device(lay: _Layout, values: np.ndarray, body_line: int, source: str) -> De
                 f"{where}, line {body_line + row}",
             )
 
-    nseq = block[:, lay.nseq_col].copy()
+    nseq = block[lay.nseq_col]
     bits = counter_bits(lay.family, nseq)
     check(lay.nseq_col, 0, (1 << bits) - 1 if bits else np.iinfo(np.int64).max, "nSeq")
     for line, col in lay.digital_cols.items():
@@ -359,11 +427,11 @@ def _device(lay: _Layout, values: np.ndarray, body_line: int, source: str) -> De
         family=lay.family,
         sampling_rate_hz=lay.rate_hz,
         channels=lay.channels,
-        samples=np.ascontiguousarray(block[:, lay.analog_cols]),
+        samples=_rows(block, lay.analog_cols),
         sample_index=index,
         nseq=nseq,
         nseq_bits=bits,
-        digital={line: block[:, col].copy() for line, col in lay.digital_cols.items()},
+        digital={line: block[col] for line, col in lay.digital_cols.items()},
         position=lay.position,
         metadata=meta,
     )

@@ -65,6 +65,7 @@ def measure(fn, repeat: int) -> tuple[float, int]:
 
 RSS_PROBE = """
 import resource, sys
+import pandas  # imported before the baseline: its import is not the read's memory
 from gonioflow.ingest import read_recording
 def rss():
     with open("/proc/self/statm") as fh:
@@ -109,6 +110,7 @@ def main() -> None:
             return [np.loadtxt(path, dtype=np.int64, comments="#", delimiter="\t", usecols=[c])
                     for c in range(n_cols)]
 
+        rss = peak_rss_increase(path)  # first, in a fresh process
         rec = ours()
         assert rec.devices[0].n_rows == args.rows
         np.testing.assert_array_equal(rec.devices[0].samples, loadtxt_once()[:, 2:])
@@ -116,7 +118,6 @@ def main() -> None:
         t_ours, m_ours = measure(ours, args.repeat)
         t_load, m_load = measure(loadtxt_once, args.repeat)
         t_chan, _ = measure(per_channel, 1)
-        rss = peak_rss_increase(path)
         print(f"gonioflow read_recording : {t_ours:.3f} s, peak traced {m_ours / 1e6:.1f} MB "
               f"({m_ours / own_bytes:.2f}x the samples' size), peak RSS increase "
               f"{rss / 1e6:.1f} MB ({rss / own_bytes:.2f}x)")

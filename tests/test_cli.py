@@ -1,0 +1,181 @@
+"""The command line: help, version, logging, `ingest` output, and every refusal of bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pandas as pd
+import pytest
+from helpers import opensignals_text, plux_header, sample
+
+from gonioflow import __version__
+from gonioflow.cli import main
+
+
+def run(argv, capsys):
+    """Run the CLI in process; return (exit code, stdout, stderr)."""
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    out = capsys.readouterr()
+    return exc.value.code, out.out, out.err
+
+
+def good_file(tmp_path, name="rec.txt"):
+    head = {"AA": plux_header("AA", labels=("knee", "hip"))}
+    rows = [[i, int(i in (3, 4, 8)), 30000 + i, 31000 - i] for i in range(10)]
+    path = tmp_path / name
+    path.write_bytes(opensignals_text(head, rows))
+    return path
+
+
+def test_version_and_help(capsys):
+    code, out, _ = run(["--version"], capsys)
+    assert code == 0 and __version__ in out
+    code, out, _ = run(["--help"], capsys)
+    assert code == 0
+    for command in ("ingest", "synth", "demo"):
+        assert command in out
+    code, out, _ = run(["ingest", "--help"], capsys)
+    assert code == 0 and "--allow-truncated" in out and "--json" in out
+
+
+def test_console_script_runs_as_a_real_process(tmp_path):
+    path = good_file(tmp_path)
+    exe = [sys.executable, "-m", "gonioflow.cli"]
+    done = subprocess.run([*exe, "ingest", str(path), "--json"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["devices"][0]["n_samples"] == 10
+    bad = subprocess.run([*exe, "ingest", str(tmp_path / "nope.txt")], capture_output=True,
+                         text=True)
+    assert bad.returncode == 2
+    assert bad.stderr.strip() == f"error: {tmp_path / 'nope.txt'}: no such file"
+    assert "Traceback" not in bad.stderr
+
+
+def test_ingest_summary_text_and_json(tmp_path, capsys):
+    path = good_file(tmp_path)
+    code, out, _ = run(["ingest", str(path)], capsys)
+    assert code == 0
+    assert "device AA (biosignalsplux" in out and "GONIO" in out and "events: 2" in out
+    code, out, _ = run(["ingest", str(path), "--json"], capsys)
+    s = json.loads(out)
+    assert s["schema"] == "gonioflow.ingest.summary/1"
+    assert [e["time_s"] for e in s["events"]] == [0.003, 0.008]
+    assert s["devices"][0]["channels"][1] == {
+        "number": 2, "label": "hip", "sensor": "GONIO", "resolution_bits": 16,
+        "units": "counts", "sampling_rate_hz": 1000.0}
+
+
+def test_ingest_json_reports_gaps_of_a_real_file(capsys):
+    code, out, _ = run(["ingest", str(sample("sync_cable_light.txt")), "--json"], capsys)
+    s = json.loads(out)
+    gaps = s["devices"][0]["gaps"]
+    assert code == 0 and gaps["count"] == 9 and gaps["dropped_samples"] == 11
+    assert sum(p["dropped"] for p in gaps["positions"]) == 11
+
+
+def test_export_csv_and_parquet(tmp_path, capsys):
+    path = good_file(tmp_path)
+    code, _, _ = run(["ingest", str(path), "-o", str(tmp_path / "out.csv")], capsys)
+    assert code == 0
+    df = pd.read_csv(tmp_path / "out.csv")
+    assert list(df.columns) == ["time_s", "AA.knee_counts", "AA.hip_counts", "AA.DI"]
+    assert df["AA.knee_counts"].tolist() == [30000 + i for i in range(10)]
+    code, _, _ = run(["ingest", str(path), "-o", str(tmp_path / "out.parquet"), "--units", "deg"],
+                     capsys)
+    assert code == 0
+    pq = pd.read_parquet(tmp_path / "out.parquet")
+    # degrees through the datasheet formula, computed here independently
+    expected = (3 / 65535 * np.arange(30000, 30010) - 1.5) / (1.5 * 606e-5)
+    np.testing.assert_allclose(pq["AA.knee_deg"], expected)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv", "out.parquet", "rec.txt"]
+
+
+def test_file_type_is_judged_by_content(tmp_path, capsys):
+    path = good_file(tmp_path, "odd_name.dat")
+    code, out, _ = run(["ingest", str(path), "--json"], capsys)
+    assert code == 0 and json.loads(out)["format"] == "opensignals-txt"
+
+
+def test_verbosity_flags(tmp_path, capsys):
+    path = good_file(tmp_path)
+    for flags in (["-v"], ["-vv"], ["-q"]):
+        code, out, _ = run([*flags, "ingest", str(path)], capsys)
+        assert code == 0 and "device AA" in out
+
+
+def _refusals(tmp_path):
+    """(name, file content or None for special cases, expected message part)."""
+    head = {"AA": plux_header("AA", labels=("k", "h"))}
+    good = opensignals_text(head, [[0, 0, 1, 2], [1, 0, 3, 4]])
+    rate0 = {"AA": plux_header("AA", labels=("k", "h"), rate=0)}
+    res14 = {"AA": plux_header("AA", labels=("k", "h"), resolution=14)}
+    layout = {"AA": dict(plux_header("AA", labels=("k", "h")), column=["DI", "k", "h"])}
+    rng = np.random.default_rng(3)
+    garbage = bytes(rng.integers(0, 256, 3000, dtype=np.uint8))
+    return [
+        ("empty.txt", b"", "empty file"),
+        ("header_only.txt", good.split(b"# EndOfHeader\n")[0] + b"# EndOfHeader\n",
+         "header only: no data rows"),
+        ("no_end.txt", good.replace(b"# EndOfHeader\n", b""), "missing '# EndOfHeader'"),
+        ("bad_json.txt", good.replace(b'{"AA"', b'{AA', 1), "invalid JSON header"),
+        ("layout.txt", opensignals_text(layout, [[0, 1, 2]]), "unknown device layout"),
+        ("columns.txt", opensignals_text(head, "0\t0\t1\t2\t\n1\t0\t3\t\n"),
+         "row has 3 columns, expected 4, line 5"),
+        ("nonint.txt", opensignals_text(head, "0\t0\t1\t2\t\n1\t0\t3.5\t4\t\n"),
+         "non-integer value '3.5', line 5"),
+        ("range.txt", opensignals_text(head, "0\t0\t1\t2\t\n1\t0\t3\t70000\t\n"),
+         "value 70000 outside 0..65535"),
+        ("rate.txt", opensignals_text(rate0, [[0, 0, 1, 2]]), "sampling rate 0 must be > 0"),
+        ("res.txt", opensignals_text(res14, [[0, 0, 1, 2]]), "unsupported resolution 14"),
+        ("garbage.bin", garbage, "binary content of no known recording format"),
+        ("notes.txt", b"hello, these are my notes\nnothing else\n", "unknown file type"),
+        ("truncated.txt", opensignals_text(head, "0\t0\t1\t2\t\n1\t0\t3\t4\t\n2\t0\t5"),
+         "last row is truncated"),
+    ]
+
+
+def test_every_refusal_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys):
+    cases = _refusals(tmp_path)
+    h5 = tmp_path / "nogroups.h5"
+    with h5py.File(h5, "w") as f:
+        f.create_group("something").create_dataset("x", data=np.arange(3))
+    (tmp_path / "folder").mkdir()
+    special = [
+        (tmp_path / "missing.txt", "no such file"),
+        (tmp_path / "folder", "is a directory"),
+        (h5, "HDF5 file without OpenSignals device groups"),
+    ]
+    for name, content, _ in cases:
+        (tmp_path / name).write_bytes(content)
+    targets = [(tmp_path / n, what) for n, _, what in cases] + special
+    for path, what in targets:
+        out_file = tmp_path / "out" / f"{path.stem}.csv"
+        code, out, err = run(["ingest", str(path), "-o", str(out_file)], capsys)
+        assert code == 2, (path, err)
+        assert err.count("\n") == 1 and err.startswith(f"error: {path}: "), err
+        assert what in err, (what, err)
+        assert "Traceback" not in err and out == ""
+        assert not out_file.exists()
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_allow_truncated_keeps_complete_rows_and_says_so(tmp_path, capsys):
+    head = {"AA": plux_header("AA", labels=("k", "h"))}
+    path = tmp_path / "cut.txt"
+    path.write_bytes(opensignals_text(head, "0\t0\t1\t2\t\n1\t0\t3\t4\t\n2\t0\t5"))
+    code, out, _ = run(["ingest", str(path), "--allow-truncated", "-o", str(tmp_path / "o.csv")],
+                       capsys)
+    assert code == 0 and "1 truncated last row dropped" in out
+    assert pd.read_csv(tmp_path / "o.csv")["AA.k_counts"].tolist() == [1, 3]
+
+
+def test_bad_output_extension_is_refused(tmp_path, capsys):
+    path = good_file(tmp_path)
+    code, _, err = run(["ingest", str(path), "-o", str(tmp_path / "out.xlsx")], capsys)
+    assert code == 2 and "must end in .csv or .parquet" in err
+    assert not (tmp_path / "out.xlsx").exists()

@@ -24,7 +24,12 @@ from __future__ import annotations
 
 import numpy as np
 
-POSTURE_BACKREST_DEG = {"supine": 180.0, "sitting": 90.0, "standing": 90.0}
+POSTURE_BACKREST_DEG = {
+    "supine": 180.0,
+    "sitting": 90.0,
+    "standing": 90.0,
+    "reclined": 165.0,  # the heel slide on the bed of Table 6 (backrest 165)
+}
 
 
 def robot_to_anatomical_deg(

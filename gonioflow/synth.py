@@ -72,6 +72,7 @@ import pandas as pd
 from gonioflow.ingest.events import digital_events
 from gonioflow.ingest.opensignals_txt_writer import format_opensignals_txt
 from gonioflow.ingest.transfer import nominal_counts_per_deg, nominal_gonio_counts
+from gonioflow.joints import ANGLE_COLUMNS, JOINTS
 from gonioflow.recording import Channel, Device, Recording
 from gonioflow.trajectories.posture import robot_to_anatomical_deg
 
@@ -84,13 +85,6 @@ DEFAULT_REPETITIONS = 2
 DEFAULT_SESSION_DROP = 3
 NOISE_DEG_RMS = 0.1
 
-JOINTS = ("hip", "knee", "ankle")
-#: Ground-truth column of each joint (the product's Angles CSV names).
-ANGLE_COLUMNS = {
-    "hip": "hip_flexion_deg",
-    "knee": "knee_flexion_deg",
-    "ankle": "ankle_dorsiflexion_deg",
-}
 #: The second axis of each goniometer: what it measures.
 SECOND_AXIS_ANGLES = {
     "hip": "hip_abduction_deg",

@@ -1,0 +1,85 @@
+"""Apply a calibration to a recording: raw counts to anatomical angles, degrees.
+
+The calibration is bound to a device and its channel layout (numbers, labels, sensors,
+resolutions); a recording of another device or layout is refused, because the montage would
+then point at the wrong sensors.
+
+Examples
+--------
+>>> from gonioflow.synth import synth_calibration, synth_exercise
+>>> from gonioflow.calibrate import calibrate_recording, parse_protocol
+>>> c = synth_calibration(seed=3)
+>>> cal = calibrate_recording(c.recording, parse_protocol(c.protocol_toml, source="p"))
+>>> ex = synth_exercise("heel_slide", seed=3, repetitions=1)
+>>> t_s, sample_index, angles_deg = apply_calibration(ex.recording, cal)
+>>> angles_deg.shape[1]
+3
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gonioflow.calibrate.calibration import Calibration
+from gonioflow.calibrate.fit import calibration_device, channel_layout
+from gonioflow.errors import InputError
+from gonioflow.joints import JOINTS
+from gonioflow.recording import Recording
+
+
+def check_calibration_fits(rec: Recording, cal: Calibration, *, cal_source: str) -> None:
+    """Refuse a calibration made for another device or another channel layout.
+
+    Raises
+    ------
+    InputError
+        Naming what differs.
+    """
+    dev = calibration_device(rec)
+    want = cal.recording.get("device", {})
+    if want.get("name") != dev.name:
+        raise InputError(cal_source, f"calibration is for device {want.get('name')}, but "
+                         f"{rec.source} was recorded with {dev.name}")
+    layout = channel_layout(dev)
+    if cal.recording.get("channels") != layout:
+        theirs = ", ".join(f"{c['number']}:{c['label']}" for c in cal.recording["channels"])
+        ours = ", ".join(f"{c['number']}:{c['label']}" for c in layout)
+        raise InputError(cal_source, f"calibration is for channels [{theirs}], but "
+                         f"{rec.source} has [{ours}]")
+    if float(want.get("sampling_rate_hz", dev.sampling_rate_hz)) != dev.sampling_rate_hz:
+        raise InputError(cal_source, f"calibration was made at {want['sampling_rate_hz']} Hz, "
+                         f"{rec.source} is at {dev.sampling_rate_hz:g} Hz")
+
+
+def apply_calibration(
+    rec: Recording, cal: Calibration, *, cal_source: str = "calibration"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Calibrated hip flexion, knee flexion and ankle dorsiflexion of every recorded row.
+
+    Parameters
+    ----------
+    rec : Recording
+        A recording of the device the calibration was made for.
+    cal : Calibration
+        The calibration.
+    cal_source : str
+        The calibration's file name, for messages.
+
+    Returns
+    -------
+    time_s : ndarray, shape (n_rows,)
+        Row times (gaps where samples were dropped).
+    sample_index : ndarray of int64, shape (n_rows,)
+        Sample number of each row.
+    angles_deg : ndarray, shape (n_rows, 3)
+        Columns in :data:`gonioflow.joints.JOINTS` order.
+    """
+    check_calibration_fits(rec, cal, cal_source=cal_source)
+    dev = rec.devices[0]
+    out = np.empty((dev.n_rows, len(JOINTS)))
+    for k, joint in enumerate(JOINTS):
+        jc = cal.joints.get(joint)
+        if jc is None:
+            raise InputError(cal_source, f"calibration has no {joint}")
+        out[:, k] = jc.to_angle_deg(dev.samples[:, dev.channel(jc.channel)])
+    return dev.time_s, dev.sample_index, out

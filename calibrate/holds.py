@@ -1,0 +1,98 @@
+"""What the raw signal was while a joint was held for a button press, and how still it was.
+
+For each event the raw value of a channel is the median of its counts over a window centred on
+the event (default 0.5 s: the button is pressed while the joint is held, for about 2 s). The
+window's *motion* is the peak-to-peak excursion of the signal smoothed by a 50 ms moving average,
+in degrees through PLUX's nominal gain (the true gain is not known yet, and is within +/-25 % of
+nominal for a sound sensor). Noise of 0.1 deg RMS gives about 0.1 deg of motion; a joint moving at
+only 5 deg/s gives 2.5 deg. Default limit: 1.0 deg.
+
+Examples
+--------
+>>> import numpy as np
+>>> from gonioflow.recording import Channel, Device
+>>> t = np.arange(2000)
+>>> counts = np.where(t < 1000, 32768, 32768 + 200 * (t - 1000) / 100).reshape(-1, 1)
+>>> dev = Device("AA", "biosignalsplux", 1000.0, [Channel(1, "knee", "GONIO", 16)],
+...              counts.astype(np.int64), t)
+>>> still = hold_at(dev, 0.5)
+>>> float(still.raw_counts[0]), bool(still.motion_deg[0] < 0.01)
+(32768.0, True)
+>>> bool(hold_at(dev, 1.5).motion_deg[0] > 1.0)   # moving at about 10 deg/s
+True
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gonioflow.ingest.transfer import nominal_counts_per_deg
+from gonioflow.recording import Device
+
+DEFAULT_WINDOW_S = 0.5
+DEFAULT_MAX_MOTION_DEG = 1.0
+SMOOTHING_S = 0.05
+
+
+@dataclass(frozen=True)
+class Hold:
+    """Per channel of a device, at one instant: the held raw value and the motion around it.
+
+    Attributes
+    ----------
+    time_s : float
+        The event's time.
+    raw_counts : ndarray, shape (n_channels,)
+        Median raw value over the window.
+    motion_deg : ndarray, shape (n_channels,)
+        Peak-to-peak of the smoothed signal over the window, nominal degrees.
+    window_s : tuple of float
+        The window actually used (clipped to the recording).
+    """
+
+    time_s: float
+    raw_counts: np.ndarray
+    motion_deg: np.ndarray
+    window_s: tuple[float, float]
+
+
+def hold_at(device: Device, time_s: float, *, window_s: float = DEFAULT_WINDOW_S) -> Hold:
+    """The held value and motion of every channel of ``device`` in a window centred on ``time_s``.
+
+    Parameters
+    ----------
+    device : Device
+        The calibration recording's device.
+    time_s : float
+        The event's time, seconds from the device's first sample.
+    window_s : float
+        Window length, seconds.
+
+    Returns
+    -------
+    Hold
+
+    Raises
+    ------
+    ValueError
+        If the window holds fewer than 5 samples (event outside the recording).
+    """
+    t = device.time_s
+    lo = np.searchsorted(t, time_s - window_s / 2, side="left")
+    hi = np.searchsorted(t, time_s + window_s / 2, side="right")
+    if hi - lo < 5:
+        raise ValueError(f"t = {time_s:.3f} s is outside the recording (or too near its end)")
+    block = np.asarray(device.samples[lo:hi], dtype=np.float64)
+    raw = np.median(block, axis=0)
+    width = max(1, int(round(SMOOTHING_S * device.sampling_rate_hz)))
+    width = min(width, block.shape[0])
+    kernel = np.ones(width) / width
+    smooth = np.stack(
+        [np.convolve(block[:, k], kernel, mode="valid") for k in range(block.shape[1])], axis=1
+    ) if block.shape[1] else np.zeros((1, 0))
+    gains = np.array([nominal_counts_per_deg(resolution_bits=ch.resolution_bits or 16)
+                      for ch in device.channels])
+    motion = (smooth.max(axis=0) - smooth.min(axis=0)) / gains if block.shape[1] else smooth[0]
+    return Hold(float(time_s), raw, motion, (float(t[lo]), float(t[hi - 1])))

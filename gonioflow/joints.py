@@ -1,0 +1,20 @@
+"""The three joints gonioflow follows, and the names of their anatomical angle columns.
+
+Clinical signs: hip flexion, knee flexion and ankle dorsiflexion are positive (knee extension
+beyond straight and ankle plantarflexion are negative).
+
+Examples
+--------
+>>> [ANGLE_COLUMNS[j] for j in JOINTS]
+['hip_flexion_deg', 'knee_flexion_deg', 'ankle_dorsiflexion_deg']
+"""
+
+from __future__ import annotations
+
+JOINTS = ("hip", "knee", "ankle")
+
+ANGLE_COLUMNS = {
+    "hip": "hip_flexion_deg",
+    "knee": "knee_flexion_deg",
+    "ankle": "ankle_dorsiflexion_deg",
+}

@@ -2,8 +2,9 @@
 
 For each event the raw value of a channel is the median of its counts over a window centred on
 the event (default 0.5 s: the button is pressed while the joint is held, for about 2 s). The
-window's *motion* is the peak-to-peak excursion of the signal smoothed by a 50 ms moving average,
-in degrees through PLUX's nominal gain (the true gain is not known yet, and is within +/-25 % of
+window's *motion* is the peak-to-peak excursion of the medians of its 50 ms blocks (robust to
+noise and to isolated spikes, while a drift or a ramp shows in full), in degrees through PLUX's
+nominal gain (the true gain is not known yet, and is within +/-25 % of
 nominal for a sound sensor). Noise of 0.1 deg RMS gives about 0.1 deg of motion; a joint moving at
 only 5 deg/s gives 2.5 deg. Default limit: 1.0 deg.
 
@@ -47,7 +48,7 @@ class Hold:
     raw_counts : ndarray, shape (n_channels,)
         Median raw value over the window.
     motion_deg : ndarray, shape (n_channels,)
-        Peak-to-peak of the smoothed signal over the window, nominal degrees.
+        Peak-to-peak of the 50 ms block medians over the window, nominal degrees.
     window_s : tuple of float
         The window actually used (clipped to the recording).
     """
@@ -86,13 +87,10 @@ def hold_at(device: Device, time_s: float, *, window_s: float = DEFAULT_WINDOW_S
         raise ValueError(f"t = {time_s:.3f} s is outside the recording (or too near its end)")
     block = np.asarray(device.samples[lo:hi], dtype=np.float64)
     raw = np.median(block, axis=0)
-    width = max(1, int(round(SMOOTHING_S * device.sampling_rate_hz)))
-    width = min(width, block.shape[0])
-    kernel = np.ones(width) / width
-    smooth = np.stack(
-        [np.convolve(block[:, k], kernel, mode="valid") for k in range(block.shape[1])], axis=1
-    ) if block.shape[1] else np.zeros((1, 0))
+    width = max(1, min(int(round(SMOOTHING_S * device.sampling_rate_hz)), block.shape[0]))
+    n_blocks = block.shape[0] // width
+    medians = np.median(block[: n_blocks * width].reshape(n_blocks, width, -1), axis=1)
     gains = np.array([nominal_counts_per_deg(resolution_bits=ch.resolution_bits or 16)
                       for ch in device.channels])
-    motion = (smooth.max(axis=0) - smooth.min(axis=0)) / gains if block.shape[1] else smooth[0]
+    motion = (medians.max(axis=0) - medians.min(axis=0)) / gains
     return Hold(float(time_s), raw, motion, (float(t[lo]), float(t[hi - 1])))

@@ -23,6 +23,7 @@ log = logging.getLogger("gonioflow")
 # command name -> "module:attribute" of a click command, imported on first use
 LAZY_COMMANDS = {
     "synth": "gonioflow.cli_synth:synth",
+    "calibrate": "gonioflow.cli_calibrate:calibrate",
 }
 
 

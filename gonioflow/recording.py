@@ -230,6 +230,8 @@ class Recording:
         Things the reader wants a user to know (rows dropped, rescaling, lower-rate channels).
     header : dict
         The file's header as parsed (the JSON header of OpenSignals files, for instance).
+    sha256 : str or None
+        SHA-256 of the file's bytes (set by :func:`gonioflow.ingest.read_recording`), provenance.
     """
 
     devices: list[Device]
@@ -241,6 +243,7 @@ class Recording:
     rescaled: bool = False
     notes: list[str] = field(default_factory=list)
     header: dict[str, Any] = field(default_factory=dict)
+    sha256: str | None = None
 
     def device(self, name: str) -> Device:
         """The device with this name.

@@ -15,6 +15,7 @@ Examples
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 from gonioflow.errors import InputError
@@ -131,6 +132,7 @@ def read_recording(path: str | Path, *, allow_truncated: bool = False) -> Record
     except OSError as exc:
         raise InputError(source, f"cannot be read ({exc.strerror})") from None
     rec = parse_recording(data, source=source, allow_truncated=allow_truncated)
+    rec.sha256 = hashlib.sha256(data).hexdigest()
     sidecar = path.with_name(f"{path.stem}_EventsAnnotation.txt")
     if sidecar.is_file():
         try:

@@ -1,0 +1,161 @@
+"""``gonioflow calibrate``: two-point calibration from a recording's button events.
+
+With ``--protocol P.toml`` it runs without questions. Without it, it is a wizard: it lists the
+detected events (time, motion, which channel moved), asks the joint and the angle read at each
+(offering defaults: events in pairs for hip, knee and ankle, neutral first, then 90, 90 and -30
+deg), proposes the montage, shows the fit and its quality,
+warns where it should, and asks before saving. ``--save-protocol P.toml`` keeps the answers.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from gonioflow.errors import InputError
+
+DEFAULT_END_DEG = {"hip": 90.0, "knee": 90.0, "ankle": -30.0}
+
+
+@click.command("calibrate")
+@click.argument("file", type=click.Path(path_type=Path))
+@click.option("--protocol", "protocol_path", type=click.Path(path_type=Path),
+              help="Calibration protocol TOML (joint and angle of each button press); "
+                   "without it, an interactive wizard asks.")
+@click.option("-o", "--output", type=click.Path(path_type=Path), required=True,
+              help="Calibration JSON to write.")
+@click.option("--save-protocol", type=click.Path(path_type=Path),
+              help="Also write the protocol used (the wizard's answers) as TOML.")
+@click.option("--window-s", type=float, default=0.5, show_default=True,
+              help="Window centred on each event for the held value.")
+@click.option("--max-motion-deg", type=float, default=1.0, show_default=True,
+              help="Refuse an event whose joint moved more than this in the window.")
+def calibrate(file: Path, protocol_path: Path | None, output: Path, save_protocol: Path | None,
+              window_s: float, max_motion_deg: float) -> None:
+    """Two-point calibration of hip, knee and ankle from FILE's push-button events."""
+    from gonioflow.atomic import write_text_atomic
+    from gonioflow.calibrate import calibrate_recording, format_protocol, parse_protocol
+    from gonioflow.ingest import read_recording
+
+    if window_s <= 0 or max_motion_deg <= 0:
+        raise InputError(str(file), "--window-s and --max-motion-deg must be > 0")
+    if output.suffix.lower() != ".json":
+        raise InputError(str(output), "the calibration output must be a .json file")
+    rec = read_recording(file)
+    if protocol_path is not None:
+        protocol = parse_protocol(_read_text(protocol_path), source=str(protocol_path))
+    else:
+        protocol = _wizard(rec, window_s=window_s)
+    cal = calibrate_recording(rec, protocol, sha256=rec.sha256, window_s=window_s,
+                              max_motion_deg=max_motion_deg)
+    click.echo(format_fit(cal))
+    for warning in cal.warnings:
+        click.echo(f"warning: {warning}", err=True)
+    if protocol_path is None and not click.confirm(f"Save the calibration to {output}?",
+                                                   default=True):
+        click.echo("calibration not saved")
+        return
+    write_text_atomic(output, json.dumps(cal.to_dict(), indent=2) + "\n")
+    if save_protocol is not None:
+        write_text_atomic(save_protocol, format_protocol(_with_montage(protocol, cal)))
+    click.echo(f"calibration written to {output}")
+
+
+def _read_text(path: Path) -> str:
+    if not path.is_file():
+        raise InputError(str(path), "no such file" if not path.exists() else "is not a file")
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(str(path), f"cannot be read ({exc})") from None
+
+
+def _with_montage(protocol, cal):
+    from dataclasses import replace
+
+    return replace(protocol, montage={j: jc.channel for j, jc in cal.joints.items()})
+
+
+def format_fit(cal) -> str:
+    """The fit of each joint as a few lines of text."""
+    lines = []
+    for j in cal.joints.values():
+        q = j.quality
+        lines.append(
+            f"{j.joint:<6} channel {j.channel} (#{j.channel_number}): gain "
+            f"{j.gain_counts_per_deg:.2f} counts/deg ({100 * q['gain_vs_nominal']:.1f} % of "
+            f"nominal, sign {q['sign']}), offset {j.offset_counts:.1f} counts, max motion "
+            f"{q['max_motion_deg']:.2f} deg, max residual {q['max_residual_deg']:.3f} deg")
+        for p in j.points:
+            lines.append(f"         event {p.event} at t = {p.time_s:.3f} s: {p.angle_deg:g} deg "
+                         f"<- {p.raw_counts:.1f} counts")
+    return "\n".join(lines)
+
+
+def _wizard(rec, *, window_s: float):
+    """Ask joint and angle of each detected event, then the montage; return the Protocol."""
+    import numpy as np
+
+    from gonioflow.calibrate import Protocol, ProtocolEvent, detect_montage, hold_at
+    from gonioflow.calibrate.fit import calibration_device, event_times, nominal_gains
+    from gonioflow.calibrate.montage import MontageError
+    from gonioflow.joints import JOINTS
+
+    dev = calibration_device(rec)
+    times = event_times(rec, dev)
+    if not times:
+        raise InputError(rec.source, "no button events in the recording; write a protocol with "
+                         "time_s for each hold and pass it with --protocol")
+    gains = nominal_gains(dev)
+    labels = [ch.label for ch in dev.channels]
+    holds = []
+    for t in times:
+        try:
+            holds.append(hold_at(dev, t, window_s=window_s))
+        except ValueError as exc:
+            raise InputError(rec.source, str(exc), f"t = {t:.3f} s") from None
+    start = hold_at(dev, min(window_s / 2, dev.time_s[-1]), window_s=window_s)
+    click.echo(f"{len(times)} events in {rec.source} (device {dev.name}):")
+    click.echo("  #   time_s  motion_deg  moved channel (change since the previous hold)")
+    previous = start
+    for k, h in enumerate(holds, start=1):
+        change = np.abs(h.raw_counts - previous.raw_counts) / gains
+        col = int(np.argmax(change))
+        click.echo(f"  {k:<3} {h.time_s:7.3f}  {float(np.max(h.motion_deg)):10.2f}  "
+                   f"{labels[col]} ({change[col]:.1f} deg)")
+        previous = h
+
+    events = []
+    seen: dict[str, int] = {}
+    for k, h in enumerate(holds):
+        default_joint = JOINTS[min(k // 2, len(JOINTS) - 1)]
+        joint = click.prompt(f"event {k + 1} at t = {h.time_s:.3f} s: joint",
+                             type=click.Choice(JOINTS), default=default_joint)
+        n = seen.get(joint, 0)
+        seen[joint] = n + 1
+        default_angle = DEFAULT_END_DEG[joint] if n == 1 else 0.0
+        angle = click.prompt(f"event {k + 1}: {joint} angle read (deg)", type=float,
+                             default=default_angle)
+        if not np.isfinite(angle):
+            raise InputError(rec.source, "angles must be finite", f"event {k + 1}")
+        events.append(ProtocolEvent(joint, float(angle)))
+
+    by_joint = {j: [holds[k] for k, e in enumerate(events) if e.joint == j] for j in JOINTS}
+    montage = None
+    if all(len(v) >= 2 for v in by_joint.values()):
+        gonio = [k for k, ch in enumerate(dev.channels) if ch.sensor.upper() == "GONIO"]
+        try:
+            montage = detect_montage(labels, by_joint, gains_counts_per_deg=gains,
+                                     candidates=gonio or None)
+        except MontageError as exc:
+            click.echo(f"montage: {exc}")
+    if montage is not None:
+        click.echo("proposed montage: " + ", ".join(f"{j} = {c}" for j, c in montage.items()))
+        if not click.confirm("Use this montage?", default=True):
+            montage = None
+    if montage is None:
+        montage = {j: click.prompt(f"channel of the {j}", type=click.Choice(labels))
+                   for j in JOINTS}
+    return Protocol(tuple(events), montage)

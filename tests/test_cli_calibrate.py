@@ -1,0 +1,110 @@
+"""`gonioflow calibrate`: from a protocol, through the wizard's prompts, and its refusals."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import pytest
+from click.testing import CliRunner
+
+from gonioflow.cli import cli, main
+from gonioflow.synth import session_files
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    root = tmp_path_factory.mktemp("session")
+    for name, content in session_files(seed=4, repetitions=1, drop=0).items():
+        (root / name).write_bytes(content)
+    return root
+
+
+def run(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    out = capsys.readouterr()
+    return exc.value.code, out.out, out.err
+
+
+def test_with_protocol_writes_the_calibration_json(session, tmp_path, capsys):
+    out = tmp_path / "cal.json"
+    code, text, err = run(["calibrate", str(session / "calibration.txt"), "--protocol",
+                           str(session / "calibration_protocol.toml"), "-o", str(out)], capsys)
+    assert code == 0, err
+    cal = json.loads(out.read_text())
+    truth = json.loads((session / "calibration_truth.json").read_text())
+    assert cal["schema"] == "gonioflow.calibration" and cal["schema_version"] == 1
+    assert cal["recording"]["file"] == "calibration.txt" and len(cal["recording"]["sha256"]) == 64
+    assert [c["label"] for c in cal["recording"]["channels"]][:3] == ["hip_fe", "hip_aa",
+                                                                     "knee_fe"]
+    for joint in ("hip", "knee", "ankle"):
+        got = cal["joints"][joint]["gain_counts_per_deg"]
+        assert got == pytest.approx(truth["joints"][joint]["gain_counts_per_deg"], rel=0.005)
+        assert len(cal["joints"][joint]["points"]) == 2
+    assert "knee" in text and "counts/deg" in text
+
+
+def test_wizard_driven_by_its_prompts(session, tmp_path):
+    truth = json.loads((session / "calibration_truth.json").read_text())
+    presses = truth["presses"]
+    answers = []
+    for p in presses:  # joint, then angle, for each event
+        answers += [p["joint"], str(p["angle_deg"])]
+    answers += ["y", "y"]  # accept the proposed montage, save
+    out, saved = tmp_path / "wiz.json", tmp_path / "answers.toml"
+    result = CliRunner().invoke(cli, ["calibrate", str(session / "calibration.txt"), "-o",
+                                      str(out), "--save-protocol", str(saved)],
+                                input="\n".join(answers) + "\n")
+    assert result.exit_code == 0, result.output
+    assert "6 events" in result.output and "proposed montage: hip = hip_fe" in result.output
+    assert "Save the calibration" in result.output
+    cal = json.loads(out.read_text())
+    assert cal["joints"]["ankle"]["gain_counts_per_deg"] == pytest.approx(
+        truth["joints"]["ankle"]["gain_counts_per_deg"], rel=0.005)
+    kept = tomllib.loads(saved.read_text())
+    assert [(e["joint"], e["angle_deg"]) for e in kept["event"]] == [
+        (p["joint"], float(p["angle_deg"])) for p in presses]
+    assert kept["montage"] == {"hip": "hip_fe", "knee": "knee_fe", "ankle": "ankle_fe"}
+
+
+def test_wizard_declined_montage_and_save_writes_nothing(session, tmp_path):
+    answers = ["hip", "0", "hip", "90", "knee", "0", "knee", "90", "ankle", "0", "ankle", "-30",
+               "n", "hip_fe", "knee_fe", "ankle_fe", "n"]
+    out = tmp_path / "no.json"
+    result = CliRunner().invoke(cli, ["calibrate", str(session / "calibration.txt"), "-o",
+                                      str(out)], input="\n".join(answers) + "\n")
+    assert result.exit_code == 0, result.output
+    assert "calibration not saved" in result.output and not out.exists()
+
+
+def test_wizard_warns_on_a_mistyped_angle(session, tmp_path):
+    # the hip's end of range typed as 45 instead of ~90: the gain comes out about twice nominal
+    answers = ["hip", "0", "hip", "45", "knee", "0", "knee", "90", "ankle", "0", "ankle", "-30",
+               "y", "y"]
+    result = CliRunner().invoke(cli, ["calibrate", str(session / "calibration.txt"), "-o",
+                                      str(tmp_path / "w.json")], input="\n".join(answers) + "\n")
+    assert result.exit_code == 0
+    assert "warning: hip: gain" in result.output and "wrong angle typed" in result.output
+
+
+def test_refusals_exit_2_and_write_nothing(session, tmp_path, capsys):
+    short = tmp_path / "short.toml"
+    text = (session / "calibration_protocol.toml").read_text()
+    short.write_text(text[: text.rindex("[[event]]")])
+    out = tmp_path / "cal.json"
+    cases = [
+        (["--protocol", str(short)], "protocol lists 5 button presses but the recording has 6"),
+        (["--protocol", str(tmp_path / "none.toml")], "no such file"),
+        (["--protocol", str(session / "calibration_protocol.toml"), "--max-motion-deg", "0"],
+         "must be > 0"),
+    ]
+    for extra, what in cases:
+        code, _, err = run(["calibrate", str(session / "calibration.txt"), "-o", str(out),
+                            *extra], capsys)
+        assert code == 2 and what in err and err.count("\n") == 1, err
+        assert not out.exists()
+    # an exercise recording has no button presses: the wizard cannot start
+    code, _, err = run(["calibrate", str(session / "01_straight_leg_raise.txt"), "-o", str(out)],
+                       capsys)
+    assert code == 2 and "no button events" in err and not out.exists()

@@ -37,7 +37,7 @@ def test_public_functions_have_examples_somewhere():
     missing = []
     for name in _modules():
         module = importlib.import_module(name)
-        if module.__name__.endswith(("cli", "cli_synth")):
+        if module.__name__.rsplit(".", 1)[-1].startswith("cli"):  # commands: documented by --help
             continue
         publics = [v for k, v in vars(module).items() if callable(v) and not k.startswith("_")
                    and getattr(v, "__module__", "") == name]

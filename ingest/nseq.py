@@ -1,11 +1,12 @@
 """Sequence counters (nSeq): unwrap them into sample indices, so gaps stay gaps.
 
-biosignalsplux text files count on past 65535; its HDF5 files store nSeq as uint16 and wrap at
-65536; BITalino's counter is 4 bits and wraps 15 -> 0. Each step between rows is read modulo the
-counter's width: a step of k means k - 1 dropped samples. A step of 0 (the counter repeated)
-reads as a full cycle lost (``2**bits - 1`` dropped), the only reading a wrapping counter allows;
-a gap of ``2**bits`` samples or more cannot be seen in a wrapping counter at all (16 samples on a
-BITalino: 16 ms at 1 kHz).
+biosignalsplux text files count on past 65535 (a counter that does not increase is refused);
+its HDF5 files store nSeq as uint16 and wrap at 65536; BITalino's counter is 4 bits and wraps
+15 -> 0. Each step between rows is read modulo the counter's width: a step of k means k - 1
+dropped samples. On a 16-bit counter a repeated value or a step of more than half the period is
+refused (a duplicated row or a counter going backwards is far likelier than 32,768 lost
+samples). On BITalino's 4-bit counter nothing can tell: a repeat reads as a full cycle lost
+(15 dropped), and a gap of 16 samples or more cannot be seen at all (16 ms at 1 kHz).
 
 Examples
 --------
@@ -18,6 +19,16 @@ from __future__ import annotations
 
 import numpy as np
 
+MAX_STEP = 1 << 31  # a jump of more samples than this in a counting counter is not a gap
+
+
+class CounterError(ValueError):
+    """A counter that cannot be a sequence of samples; ``row`` is where it goes wrong."""
+
+    def __init__(self, message: str, row: int) -> None:
+        super().__init__(message)
+        self.row = row
+
 
 def sample_index_from_nseq(nseq: np.ndarray, *, bits: int | None) -> np.ndarray:
     """Sample index of each row since the first, following the counter.
@@ -27,7 +38,8 @@ def sample_index_from_nseq(nseq: np.ndarray, *, bits: int | None) -> np.ndarray:
     nseq : ndarray of int
         The counter as written, one value per row.
     bits : int or None
-        Counter width where it wraps (4, 16). None: the counter never wraps (it must increase).
+        Counter width where it wraps (4 on BITalino, 16 in biosignalsplux HDF5 files).
+        None: the counter never wraps (biosignalsplux text files) and must strictly increase.
 
     Returns
     -------
@@ -36,8 +48,11 @@ def sample_index_from_nseq(nseq: np.ndarray, *, bits: int | None) -> np.ndarray:
 
     Raises
     ------
-    ValueError
-        With ``bits=None``, if the counter does not strictly increase (message names the row).
+    CounterError
+        A ValueError whose ``row`` (0-based, into ``nseq``) is where it goes wrong: a counting
+        counter that does not increase or jumps implausibly far; a 16-bit counter that repeats
+        a value or steps back by up to half its period (read as going backwards, not as 32,768
+        or more lost samples).
 
     Examples
     --------
@@ -51,33 +66,42 @@ def sample_index_from_nseq(nseq: np.ndarray, *, bits: int | None) -> np.ndarray:
         return np.zeros(0, dtype=np.int64)
     steps = np.diff(nseq)
     if bits is None:
-        bad = np.flatnonzero(steps <= 0)
+        bad = np.flatnonzero((steps <= 0) | (steps > MAX_STEP))
         if bad.size:
-            raise ValueError(f"nSeq does not increase at row {int(bad[0]) + 1}")
+            row = int(bad[0]) + 1
+            how = "does not increase" if steps[row - 1] <= 0 else "jumps implausibly far"
+            raise CounterError(f"nSeq {how} ({int(nseq[row - 1])} then {int(nseq[row])})", row)
     else:
         period = 1 << bits
         steps = (steps - 1) % period + 1
+        if bits >= 16:
+            bad = np.flatnonzero(steps > period // 2)
+            if bad.size:
+                row = int(bad[0]) + 1
+                what = "repeats" if steps[row - 1] == period else "goes backwards"
+                raise CounterError(f"nSeq {what} ({int(nseq[row - 1])} then {int(nseq[row])})",
+                                   row)
     out = np.empty(nseq.size, dtype=np.int64)
     out[0] = 0
     np.cumsum(steps, out=out[1:])
     return out
 
 
-def counter_bits(family: str, nseq: np.ndarray) -> int | None:
-    """Width of a device's counter, from its family and values.
+def counter_bits(family: str, *, wraps_16_bit: bool) -> int | None:
+    """Width of a device's counter.
 
-    BITalino counters are 4 bits. A counter that goes past 65535 (biosignalsplux text files)
-    does not wrap: None. Otherwise 16 bits.
+    BITalino counters are 4 bits. biosignalsplux counters wrap at 16 bits where the container
+    stores them as uint16 (HDF5), and count on in text files.
 
     Examples
     --------
-    >>> counter_bits("bitalino_rev", np.array([0, 1]))
+    >>> counter_bits("bitalino_rev", wraps_16_bit=False)
     4
-    >>> counter_bits("biosignalsplux", np.array([65535, 65536])) is None
+    >>> counter_bits("biosignalsplux", wraps_16_bit=False) is None
     True
+    >>> counter_bits("biosignalsplux", wraps_16_bit=True)
+    16
     """
     if family.lower().startswith("bitalino"):
         return 4
-    if nseq.size and int(np.max(nseq)) > 0xFFFF:
-        return None
-    return 16
+    return 16 if wraps_16_bit else None

@@ -38,7 +38,7 @@ import numpy as np
 
 from gonioflow.errors import InputError
 from gonioflow.ingest.events import digital_events
-from gonioflow.ingest.nseq import counter_bits, sample_index_from_nseq
+from gonioflow.ingest.nseq import CounterError, counter_bits, sample_index_from_nseq
 from gonioflow.ingest.opensignals_txt import SUPPORTED_ANALOG_RESOLUTIONS
 from gonioflow.recording import Channel, Device, Recording
 
@@ -232,7 +232,7 @@ def _device(
             )
 
     nseq = arrays["raw/nSeq"]
-    bits = counter_bits(family, nseq)
+    bits = counter_bits(family, wraps_16_bit=True)
     check("raw/nSeq", nseq, (1 << bits) - 1 if bits else np.iinfo(np.int64).max, "nSeq")
     channels = []
     for n, res in zip(numbers, resolutions, strict=True):
@@ -254,8 +254,8 @@ def _device(
         digital[line] = arrays[path]
     try:
         index = sample_index_from_nseq(nseq, bits=bits)
-    except ValueError as exc:
-        raise InputError(source, str(exc), where) from None
+    except CounterError as exc:
+        raise InputError(source, str(exc), f"{where}, raw/nSeq row {exc.row}") from None
     written_position = _int_or_none(attrs.get("position"))
     samples = (
         np.column_stack([arrays[f"raw/channel_{n}"] for n in numbers])

@@ -30,7 +30,7 @@ import numpy as np
 
 from gonioflow.errors import InputError
 from gonioflow.ingest.events import digital_events
-from gonioflow.ingest.nseq import counter_bits, sample_index_from_nseq
+from gonioflow.ingest.nseq import CounterError, counter_bits, sample_index_from_nseq
 from gonioflow.recording import Channel, Device, Recording
 
 DIGITAL_COLUMNS = ("DI", "I1", "I2", "O1", "O2")
@@ -411,7 +411,7 @@ def _device(lay: _Layout, values: np.ndarray, body_line: int, source: str) -> De
             )
 
     nseq = block[lay.nseq_col]
-    bits = counter_bits(lay.family, nseq)
+    bits = counter_bits(lay.family, wraps_16_bit=False)
     check(lay.nseq_col, 0, (1 << bits) - 1 if bits else np.iinfo(np.int64).max, "nSeq")
     for line, col in lay.digital_cols.items():
         check(col, 0, 1, line)
@@ -419,8 +419,8 @@ def _device(lay: _Layout, values: np.ndarray, body_line: int, source: str) -> De
         check(col, 0, ch.adc_max, f"channel {ch.label} ({ch.resolution_bits}-bit ADC)")
     try:
         index = sample_index_from_nseq(nseq, bits=bits)
-    except ValueError as exc:
-        raise InputError(source, str(exc), where) from None
+    except CounterError as exc:
+        raise InputError(source, str(exc), f"{where}, line {body_line + exc.row}") from None
     meta = {k: v for k, v in lay.meta.items() if k not in ("column", "label", "sensor")}
     return Device(
         name=lay.name,

@@ -147,12 +147,18 @@ def test_biosignalsplux_counter_past_65535_does_not_wrap_and_gap_is_kept():
     assert dev.time_s[-1] == pytest.approx(0.005)
 
 
-def test_sample_index_follows_16bit_wrap():
+@pytest.mark.parametrize("nseq, what", [
+    ([0, 1, 2, 2, 3], "nSeq does not increase (2 then 2), device AA, line 7"),
+    ([65534, 65535, 0, 1], "nSeq does not increase (65535 then 0), device AA, line 6"),
+    ([998, 999, 0, 1], "nSeq does not increase (999 then 0), device AA, line 6"),
+])
+def test_text_counter_that_does_not_increase_is_refused(nseq, what):
+    # biosignalsplux text files count on: a repeat or a drop back is a duplicated or spliced row
     head = {"AA": plux_header("AA", labels=("k",))}
-    rows = [[65534, 0, 1], [65535, 0, 2], [0, 0, 3], [2, 0, 4]]
-    dev = parse_recording(opensignals_text(head, rows), source="x.txt").devices[0]
-    assert dev.sample_index.tolist() == [0, 1, 2, 4]
-    assert dev.dropped_samples == 1
+    rows = [[n, 0, 5] for n in nseq]
+    with pytest.raises(InputError) as exc:
+        parse_recording(opensignals_text(head, rows), source="x.txt")
+    assert str(exc.value) == f"x.txt: {what}"
 
 
 def test_dataframe_view_has_time_and_named_columns():

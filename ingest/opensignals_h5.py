@@ -248,6 +248,11 @@ def _device(
         check(f"raw/channel_{n}", arrays[f"raw/channel_{n}"], channel.adc_max or 0,
               f"channel {label} ({res}-bit ADC)")
         channels.append(channel)
+    labels = [c.label for c in channels]
+    dupes = sorted({x for x in labels if labels.count(x) > 1})
+    if dupes:
+        raise InputError(source, f"duplicate label {', '.join(dupes)}: channels must be told "
+                         "apart", where)
     digital = {}
     for path, line in lines.items():
         check(path, arrays[path], 1, line)

@@ -34,6 +34,8 @@ from gonioflow.ingest.nseq import CounterError, counter_bits, sample_index_from_
 from gonioflow.recording import Channel, Device, Recording
 
 DIGITAL_COLUMNS = ("DI", "I1", "I2", "O1", "O2")
+BITALINO_DIGITAL = ("I1", "I2", "O1", "O2")
+BITALINO_ANALOG_RESOLUTIONS = (6, 10)
 SUPPORTED_RESOLUTIONS = (1, 4, 6, 8, 10, 12, 16, 24)
 SUPPORTED_ANALOG_RESOLUTIONS = (6, 8, 10, 12, 16, 24)
 
@@ -135,14 +137,16 @@ def _split_header(data: bytes, source: str) -> tuple[dict, int, int]:
         raise InputError(source, "header is not valid UTF-8 text", "line 1") from exc
     json_line = None
     for number, line in enumerate(head_lines, start=1):
-        if line.startswith("# {") or line.startswith("#{"):
+        if line.lstrip("# ").startswith(("{", "[")):
             json_line = (number, line.lstrip("#").strip())
             break
     if json_line is None:
         raise InputError(source, "no JSON header line ('# {...}') before '# EndOfHeader'")
     number, text = json_line
     try:
-        header = json.loads(text)
+        header = json.loads(text, object_pairs_hook=_no_duplicate_keys)
+    except _DuplicateKeyError as exc:
+        raise InputError(source, f"JSON header names {exc} twice", f"line {number}") from None
     except json.JSONDecodeError as exc:
         raise InputError(source, f"invalid JSON header ({exc.msg} at column {exc.pos + 3})",
                          f"line {number}") from exc
@@ -153,6 +157,18 @@ def _split_header(data: bytes, source: str) -> tuple[dict, int, int]:
                          f"line {number}")
     body_line = data[:end].count(b"\n") + 1
     return header, end, body_line
+
+
+class _DuplicateKeyError(ValueError):
+    pass
+
+
+def _no_duplicate_keys(pairs: list[tuple[str, object]]) -> dict:
+    keys = [k for k, _ in pairs]
+    for k in keys:
+        if keys.count(k) > 1:
+            raise _DuplicateKeyError(repr(k))
+    return dict(pairs)
 
 
 def _layouts(header: dict, source: str) -> list[_Layout]:
@@ -166,24 +182,31 @@ def _layouts(header: dict, source: str) -> list[_Layout]:
         lay = _layout(str(name), meta, first_col, _position(meta, i), source)
         layouts.append(lay)
         first_col += len(lay.columns)
+    rates = {lay.rate_hz for lay in layouts}
+    if len(rates) > 1:
+        raise InputError(source, "devices side by side at different sampling rates ("
+                         + ", ".join(f"{lay.name} {lay.rate_hz:g} Hz" for lay in layouts)
+                         + "): their rows cannot share one time axis")
     return layouts
 
 
 def _position(meta: dict, default: int) -> int:
-    try:
-        return int(meta.get("position", default))
-    except (TypeError, ValueError):
-        return default
+    value = meta.get("position", default)
+    return value if isinstance(value, int) and not isinstance(value, bool) else default
 
 
 def _layout(name: str, meta: dict, first_col: int, position: int, source: str) -> _Layout:
     where = f"device {name}"
-    family = str(meta.get("device", "unknown"))
+    family = meta.get("device", "unknown")
+    if not isinstance(family, str) or not family:
+        raise InputError(source, f"device family {family!r} is not a name", where)
     columns = meta.get("column")
     if not isinstance(columns, list) or not columns or "nSeq" not in columns:
         raise InputError(source, "unknown device layout: no 'column' list with nSeq", where)
     columns = [str(c) for c in columns]
     rate = meta.get("sampling rate")
+    if isinstance(rate, bool) or not isinstance(rate, int | float | str):
+        raise InputError(source, f"sampling rate {rate!r} is not a number", where)
     try:
         rate_hz = float(rate)
     except (TypeError, ValueError):
@@ -191,8 +214,15 @@ def _layout(name: str, meta: dict, first_col: int, position: int, source: str) -
     if not np.isfinite(rate_hz) or rate_hz <= 0:
         raise InputError(source, f"sampling rate {rate!r} must be > 0", where)
 
-    digital_cols = {c: j for j, c in enumerate(columns) if c in DIGITAL_COLUMNS}
-    analog_cols = [j for j, c in enumerate(columns) if c != "nSeq" and c not in DIGITAL_COLUMNS]
+    # The digital columns sit at fixed places (a user may label an analog channel "DI").
+    fixed = BITALINO_DIGITAL if family.lower().startswith("bitalino") else ("DI",)
+    if columns[0] == "nSeq" and tuple(columns[1 : 1 + len(fixed)]) == fixed:
+        digital_cols = {c: 1 + k for k, c in enumerate(fixed)}
+        analog_cols = list(range(1 + len(fixed), len(columns)))
+    else:
+        digital_cols = {c: j for j, c in enumerate(columns) if c in DIGITAL_COLUMNS}
+        analog_cols = [j for j, c in enumerate(columns)
+                       if c != "nSeq" and c not in DIGITAL_COLUMNS]
     n_analog = len(analog_cols)
     sensors = meta.get("sensor", [])
     labels = meta.get("label", [])
@@ -222,23 +252,33 @@ def _layout(name: str, meta: dict, first_col: int, position: int, source: str) -
     specials = meta.get("special", [])
     if not isinstance(specials, list) or len(specials) != n_analog:
         specials = [{}] * n_analog
+    supported = (BITALINO_ANALOG_RESOLUTIONS if family.lower().startswith("bitalino")
+                 else SUPPORTED_ANALOG_RESOLUTIONS)
     channels = []
     for k in range(n_analog):
-        res = analog_res[k]
-        if not isinstance(res, int) or res not in SUPPORTED_ANALOG_RESOLUTIONS:
+        label, sensor, number, res = labels[k], sensors[k], numbers[k], analog_res[k]
+        if not isinstance(label, str) or not label:
+            raise InputError(source, f"channel label {label!r} is not a name", where)
+        if not isinstance(sensor, str) or not sensor:
+            raise InputError(source, f"sensor {sensor!r} is not a name", f"{where}, {label}")
+        if isinstance(res, bool) or not isinstance(res, int) or res not in supported:
             raise InputError(
                 source,
-                f"unsupported resolution {res!r} bits (supported: "
-                f"{', '.join(map(str, SUPPORTED_ANALOG_RESOLUTIONS))})",
-                f"{where}, channel {labels[k]}",
+                f"unsupported resolution {res!r} bits for a {family} (supported: "
+                f"{', '.join(map(str, supported))})",
+                f"{where}, channel {label}",
             )
-        try:
-            number = int(numbers[k])
-        except (TypeError, ValueError):
-            raise InputError(source, f"channel number {numbers[k]!r} is not an integer",
-                             where) from None
+        if isinstance(number, bool) or not isinstance(number, int) or number < 1:
+            raise InputError(source, f"channel number {number!r} is not a positive integer",
+                             f"{where}, channel {label}")
         special = specials[k] if isinstance(specials[k], dict) else {}
-        channels.append(Channel(number, str(labels[k]), str(sensors[k]), res, special=special))
+        channels.append(Channel(number, label, sensor, res, special=special))
+    for what, values in (("label", [c.label for c in channels]),
+                         ("channel number", [c.number for c in channels])):
+        dupes = sorted({str(v) for v in values if values.count(v) > 1})
+        if dupes:
+            raise InputError(source, f"duplicate {what} {', '.join(dupes)}: channels must be "
+                             "told apart", where)
     return _Layout(
         name=name, family=family, rate_hz=rate_hz, first_col=first_col, columns=columns,
         nseq_col=columns.index("nSeq"), digital_cols=digital_cols, analog_cols=analog_cols,
@@ -296,11 +336,8 @@ def _parse_rows(
     A chunk that fails sends the whole body to :func:`_diagnose`, which names the first bad
     line of the file.
     """
-    end = stop
-    while end > start and data[end - 1 : end] in (b"\n", b"\r"):
-        end -= 1
-    if end < stop - 2:  # several blank lines at the end: they are not rows
-        stop = end + 1
+    while stop > start and data[stop - 1] in b" \t\r\n":  # blank lines at the end: not rows
+        stop -= 1
     size = stop - start
     n_chunks = max(1, min(size // CHUNK_BYTES, 256))
     cuts = [start]
@@ -341,11 +378,15 @@ def _parse_rows(
 def _read_chunk(part: bytes, n_cols: int):
     """One chunk of rows as a DataFrame of int64 columns 0..n_cols-1, or None if it is not clean.
 
-    Column ``n_cols`` catches the empty field after the trailing tab; a value there, a missing
-    value (NaN), a blank line or a non-integer makes the chunk unclean.
+    Only digits, tabs and line ends may appear (pandas alone would take "1e3", "5.0" or "+5"
+    for integers). Column ``n_cols`` catches the empty field after the trailing tab; a value
+    there, a missing value (NaN), a blank line or a number beyond int64 makes the chunk unclean.
     """
     import pandas as pd
 
+    buf = np.frombuffer(part, dtype=np.uint8)
+    if np.any(buf > 57) or np.any((buf < 48) & (buf != 9) & (buf != 10) & (buf != 13)):
+        return None
     try:
         frame = pd.read_csv(
             io.BytesIO(part), sep="\t", header=None, names=list(range(n_cols + 1)),
@@ -377,14 +418,16 @@ def _diagnose(body: bytes, n_cols: int, body_line: int, source: str) -> None:
             raise InputError(
                 source, f"row has {len(fields)} columns, expected {n_cols}", f"line {number}"
             )
-        for col, field in enumerate(fields, start=1):
-            token = field.strip()
-            if not token.isdigit():
-                if token.lstrip(b"-").isdigit():
-                    continue  # an integer: its range is checked per channel afterwards
-                shown = token.decode("utf-8", "replace")[:20]
-                raise InputError(source, f"non-integer value {shown!r}",
-                                 f"line {number}, column {col}")
+        for col, token in enumerate(fields, start=1):
+            where = f"line {number}, column {col}"
+            shown = token.decode("utf-8", "replace")[:20]
+            if token.startswith(b"-") and token[1:].isdigit():
+                raise InputError(source, f"negative value {shown!r} (raw samples are unsigned)",
+                                 where)
+            if not (token.isdigit() and token.isascii()):
+                raise InputError(source, f"non-integer value {shown!r}", where)
+            if len(token.lstrip(b"0")) > 18:
+                raise InputError(source, f"value {shown!r} is too large for a sample", where)
 
 
 def _rows(block: np.ndarray, cols: list[int]) -> np.ndarray:

@@ -178,7 +178,12 @@ def test_dataframe_view_has_time_and_named_columns():
     ("0\t0\t1\t2\t\n1\t0\t1\t2\t9\t\n2\t0\t1\t2\t\n", "row has 5 columns, expected 4", 5),
     ("0\t0\t1\t2\t\n1\t0\t1.5\t2\t\n", "non-integer value '1.5'", 5),
     ("0\t0\t1\t2\t\n1\t0\tabc\t2\t\n", "non-integer value 'abc'", 5),
-    ("0\t0\t1\t2\t\n1\t0\t-4\t2\t\n", "value -4 outside 0..65535", 5),
+    ("0\t0\t1\t2\t\n1\t0\t-4\t2\t\n", "negative value '-4'", 5),
+    ("0\t0\t1\t2\t\n1\t0\t1e3\t2\t\n", "non-integer value '1e3'", 5),
+    ("0\t0\t1\t2\t\n1\t0\t5.0\t2\t\n", "non-integer value '5.0'", 5),
+    ("0\t0\t1\t2\t\n1\t0\t+5\t2\t\n", "non-integer value '+5'", 5),
+    ("0\t0\t1\t2\t\n1\t0\t 7\t2\t\n", "non-integer value ' 7'", 5),
+    ("0\t0\t1\t2\t\n1\t0\t99999999999999999999999\t2\t\n", "too large", 5),
     ("0\t0\t1\t2\t\n1\t0\t65536\t2\t\n", "outside 0..65535", 5),
     ("0\t0\t1\t2\t\n1\t2\t5\t2\t\n", "DI value 2 outside 0..1", 5),
     ("0\t0\t1\t2\t\n\n1\t0\t1\t2\t\n", "blank line between data rows", 5),
@@ -191,6 +196,21 @@ def test_bad_rows_are_refused_with_their_line(body, what, line):
     assert what in str(exc.value)
     assert f"line {line}" in str(exc.value)
     assert str(exc.value).startswith("bad.txt: ")
+
+
+@pytest.mark.parametrize("tail", ["\n", "\n\n\n", "   \n", "\r\n\r\n"])
+def test_blank_lines_at_the_end_are_not_rows(tail):
+    head = {"AA": plux_header("AA", labels=("k", "h"))}
+    data = opensignals_text(head, [[0, 0, 1, 2], [1, 0, 3, 4]]) + tail.encode()
+    assert parse_recording(data, source="x.txt").devices[0].samples.tolist() == [[1, 2], [3, 4]]
+
+
+def test_crlf_rows_and_an_analog_channel_labelled_like_a_digital_line():
+    head = {"AA": plux_header("AA", labels=("DI", "nSeqish"))}
+    data = opensignals_text(head, [[0, 1, 10, 20], [1, 0, 11, 21]]).replace(b"\n", b"\r\n")
+    dev = parse_recording(data, source="x.txt").devices[0]
+    assert [c.label for c in dev.channels] == ["DI", "nSeqish"]
+    assert dev.samples.tolist() == [[10, 20], [11, 21]] and dev.digital["DI"].tolist() == [1, 0]
 
 
 def test_truncated_last_row_refused_then_allowed():
@@ -217,12 +237,34 @@ def test_truncated_last_row_refused_then_allowed():
     (lambda h: h["AA"].update({"column": ["DI", "k", "h"]}), "unknown device layout"),
     (lambda h: h["AA"].update({"label": ["k"]}), "unknown device layout"),
     (lambda h: h["AA"].update({"resolution": [16, 16, 16]}), "unknown device layout"),
+    (lambda h: h["AA"].update({"sampling rate": True}), "sampling rate True is not a number"),
+    (lambda h: h["AA"].update({"label": ["k", "k"]}), "duplicate label k"),
+    (lambda h: h["AA"].update({"channels": [1, 1]}), "duplicate channel number 1"),
+    (lambda h: h["AA"].update({"channels": [0, 2]}), "channel number 0 is not a positive"),
+    (lambda h: h["AA"].update({"label": ["k", None]}), "channel label None is not a name"),
+    (lambda h: h["AA"].update({"device": None}), "device family None is not a name"),
 ])
 def test_bad_headers_are_refused(mutate, what):
     head = {"AA": plux_header("AA", labels=("k", "h"))}
     mutate(head)
     with pytest.raises(InputError, match=what):
         parse_recording(opensignals_text(head, [[0, 0, 1, 2]]), source="h.txt")
+
+
+def test_bitalino_resolution_devices_at_two_rates_and_duplicate_device_keys():
+    bit = {"BB": {"sensor": ["EDA"], "column": ["nSeq", "I1", "I2", "O1", "O2", "A1"],
+                  "channels": [1], "sampling rate": 1000, "label": ["A1"], "device": "bitalino_rev",
+                  "resolution": [4, 1, 1, 1, 1, 16], "position": 0}}
+    with pytest.raises(InputError, match="unsupported resolution 16 bits for a bitalino_rev"):
+        parse_recording(opensignals_text(bit, [[0, 0, 0, 0, 0, 5]]), source="b.txt")
+    two = {"AA": plux_header("AA", labels=("k",)),
+           "BB": plux_header("BB", labels=("k",), rate=500, position=1)}
+    with pytest.raises(InputError, match="different sampling rates"):
+        parse_recording(opensignals_text(two, [[0, 0, 1, 0, 0, 1]]), source="t.txt")
+    text = opensignals_text({"AA": plux_header("AA", labels=("k",))}, [[0, 0, 1]])
+    doubled = text.replace(b'# {"AA": ', b'# {"AA": {"x": 1}, "AA": ', 1)
+    with pytest.raises(InputError, match="names 'AA' twice"):
+        parse_recording(doubled, source="d.txt")
 
 
 def test_missing_end_of_header_invalid_json_and_header_only():
@@ -232,6 +274,9 @@ def test_missing_end_of_header_invalid_json_and_header_only():
     broken = good.replace(b'"sensor"', b'sensor', 1)
     with pytest.raises(InputError, match=r"invalid JSON header.*line 2"):
         parse_recording(broken, source="x.txt")
+    as_list = good.replace(b'# {"AA": ', b'# [{"AA": ', 1).replace(b"}}\n# End", b"}}]\n# End")
+    with pytest.raises(InputError, match=r"must map each device.*line 2"):
+        parse_recording(as_list, source="x.txt")
     header_only = good.split(b"# EndOfHeader\n")[0] + b"# EndOfHeader\n"
     with pytest.raises(InputError, match="header only: no data rows"):
         parse_recording(header_only, source="x.txt")

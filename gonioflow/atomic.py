@@ -20,6 +20,8 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+from gonioflow.errors import InputError
+
 
 @contextlib.contextmanager
 def atomic_path(target: str | Path, *, directory: bool = False) -> Iterator[Path]:
@@ -32,6 +34,11 @@ def atomic_path(target: str | Path, *, directory: bool = False) -> Iterator[Path
     directory : bool
         Yield a temporary directory instead of a file path (the whole directory is renamed).
 
+    Raises
+    ------
+    InputError
+        The target cannot be written (no permission, a file where a folder should be, disk full).
+
     Examples
     --------
     >>> import tempfile, pathlib
@@ -41,25 +48,40 @@ def atomic_path(target: str | Path, *, directory: bool = False) -> Iterator[Path
     >>> (d / "b.txt").read_text()
     'x'
     """
-    target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    if directory:
-        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
-    else:
-        fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-        os.close(fd)
-        tmp = Path(name)
+    target = Path(target).absolute()
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if directory:
+            tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp",
+                                        dir=target.parent))
+        else:
+            fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp",
+                                        dir=target.parent)
+            os.close(fd)
+            tmp = Path(name)
+    except OSError as exc:
+        raise InputError(str(target), f"cannot be written ({exc.strerror or exc})") from None
     try:
         yield tmp
+        # mkstemp makes the file private (0600); give it the mode any new file gets here
+        os.chmod(tmp, (0o777 if directory else 0o666) & ~_umask())
         if directory and target.exists():
             shutil.rmtree(target)
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as exc:
         if tmp.is_dir():
             shutil.rmtree(tmp, ignore_errors=True)
         else:
             tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise InputError(str(target), f"cannot be written ({exc.strerror or exc})") from None
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def write_bytes_atomic(target: str | Path, data: bytes) -> None:

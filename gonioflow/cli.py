@@ -24,6 +24,7 @@ log = logging.getLogger("gonioflow")
 LAZY_COMMANDS = {
     "synth": "gonioflow.cli_synth:synth",
     "calibrate": "gonioflow.cli_calibrate:calibrate",
+    "angles": "gonioflow.cli_angles:angles",
 }
 
 
@@ -50,8 +51,13 @@ def cli(verbose: int, quiet: bool) -> None:
         level = logging.ERROR
     else:
         level = {0: logging.WARNING, 1: logging.INFO}.get(verbose, logging.DEBUG)
-    logging.basicConfig(level=level, format="%(levelname)s: %(message)s", stream=sys.stderr)
+    for handler in list(log.handlers):
+        log.removeHandler(handler)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(levelname)s: %(message)s"))
+    log.addHandler(handler)
     log.setLevel(level)
+    log.propagate = False
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -64,8 +70,12 @@ def main(argv: list[str] | None = None) -> None:
     except click.exceptions.Abort:
         click.echo("error: aborted", err=True)
         sys.exit(130)
+    except click.UsageError as exc:  # a wrong option or argument: one line too
+        where = exc.ctx.command_path if exc.ctx else "gonioflow"
+        click.echo(f"error: {where}: {exc.format_message()} (see --help)", err=True)
+        sys.exit(2)
     except click.ClickException as exc:
-        exc.show()
+        click.echo(f"error: {exc.format_message()}", err=True)
         sys.exit(exc.exit_code)
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
@@ -90,8 +100,10 @@ def main(argv: list[str] | None = None) -> None:
                    "(PLUX transfer function; a first look, not a calibration).")
 @click.option("--allow-truncated", is_flag=True,
               help="Keep the complete rows when the last row is cut short.")
+@click.option("--device", "device_name",
+              help="Export only this device (needed when devices have different row counts).")
 def ingest_cmd(file: Path, output: Path | None, as_json: bool, units: str,
-               allow_truncated: bool) -> None:
+               allow_truncated: bool, device_name: str | None) -> None:
     """Read a recording (OpenSignals TXT/HDF5/EDF+, DataLOG text) and say what is inside.
 
     Prints devices, channels (sensor, label, resolution), rate, duration, samples, dropped-sample
@@ -100,9 +112,13 @@ def ingest_cmd(file: Path, output: Path | None, as_json: bool, units: str,
     from gonioflow.ingest import read_recording
     from gonioflow.ingest.summary import format_summary, summarize
 
+    if output is not None:
+        refuse_overwriting_input(output, file)
     rec = read_recording(file, allow_truncated=allow_truncated)
     if output is not None:
-        export_samples(rec, output, units=units)
+        export_samples(_only_device(rec, device_name) if device_name else rec, output,
+                       units=units)
+        log.info("samples of %s written to %s", file, output)
     summary = summarize(rec)
     if as_json:
         click.echo(json.dumps(summary, indent=2))
@@ -110,6 +126,25 @@ def ingest_cmd(file: Path, output: Path | None, as_json: bool, units: str,
         click.echo(format_summary(summary))
         if output is not None:
             click.echo(f"samples written to {output}")
+
+
+def refuse_overwriting_input(output: Path, *inputs: Path) -> None:
+    """Refuse an output path that is one of the inputs (or a recording's annotation sidecar)."""
+    out = output.resolve()
+    for path in inputs:
+        sidecar = path.with_name(f"{path.stem}_EventsAnnotation.txt")
+        if out in (path.resolve(), sidecar.resolve()):
+            raise InputError(str(output), f"is the input {path}: refusing to overwrite it")
+
+
+def _only_device(rec, name: str):
+    from dataclasses import replace
+
+    try:
+        dev = rec.device(name)
+    except KeyError as exc:
+        raise InputError(rec.source, exc.args[0]) from None
+    return replace(rec, devices=[dev], events=[e for e in rec.events if e.device == name])
 
 
 def export_samples(rec: object, output: Path, *, units: str) -> None:
@@ -124,7 +159,7 @@ def export_samples(rec: object, output: Path, *, units: str) -> None:
     try:
         frame = rec.to_dataframe(values=units)
     except ValueError as exc:
-        raise InputError(rec.source, str(exc)) from None
+        raise InputError(rec.source, f"{exc} (--device NAME)") from None
     if suffix == ".parquet":
         try:
             import pyarrow  # noqa: F401

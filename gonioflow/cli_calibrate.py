@@ -43,6 +43,12 @@ def calibrate(file: Path, protocol_path: Path | None, output: Path, save_protoco
         raise InputError(str(file), "--window-s and --max-motion-deg must be > 0")
     if output.suffix.lower() != ".json":
         raise InputError(str(output), "the calibration output must be a .json file")
+    from gonioflow.cli import refuse_overwriting_input
+
+    inputs = [file] + ([protocol_path] if protocol_path else [])
+    for out in (output, save_protocol):
+        if out is not None:
+            refuse_overwriting_input(out, *inputs)
     rec = read_recording(file)
     if protocol_path is not None:
         protocol = parse_protocol(_read_text(protocol_path), source=str(protocol_path))

@@ -16,6 +16,7 @@ Examples
 from __future__ import annotations
 
 import hashlib
+import logging
 from pathlib import Path
 
 from gonioflow.errors import InputError
@@ -28,6 +29,8 @@ from gonioflow.ingest.transfer import (
     nominal_gonio_deg,
 )
 from gonioflow.recording import Recording
+
+log = logging.getLogger("gonioflow.ingest")
 
 __all__ = [
     "detect_format",
@@ -127,18 +130,23 @@ def read_recording(path: str | Path, *, allow_truncated: bool = False) -> Record
         raise InputError(source, "no such file")
     if path.is_dir():
         raise InputError(source, "is a directory, not a recording")
+    if not path.is_file():
+        raise InputError(source, "is not a regular file (a device or a pipe?)")
     try:
         data = path.read_bytes()
     except OSError as exc:
         raise InputError(source, f"cannot be read ({exc.strerror})") from None
     rec = parse_recording(data, source=source, allow_truncated=allow_truncated)
     rec.sha256 = hashlib.sha256(data).hexdigest()
+    log.info("%s: %s, %d device(s), %d event(s)", source, rec.format, len(rec.devices),
+             len(rec.events))
     sidecar = path.with_name(f"{path.stem}_EventsAnnotation.txt")
     if sidecar.is_file():
         try:
             text = sidecar.read_text(encoding="utf-8", errors="replace")
         except OSError as exc:
             raise InputError(str(sidecar), f"cannot be read ({exc.strerror})") from None
-        rec.events = rec.events + parse_annotations(text, source=str(sidecar))
+        rec.events = sorted(rec.events + parse_annotations(text, source=str(sidecar)),
+                            key=lambda e: (e.time_s, e.device, e.source))
         rec.notes.append(f"annotations read from {sidecar.name}")
     return rec

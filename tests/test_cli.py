@@ -103,9 +103,44 @@ def test_file_type_is_judged_by_content(tmp_path, capsys):
 
 def test_verbosity_flags(tmp_path, capsys):
     path = good_file(tmp_path)
-    for flags in (["-v"], ["-vv"], ["-q"]):
-        code, out, _ = run([*flags, "ingest", str(path)], capsys)
-        assert code == 0 and "device AA" in out
+    code, out, err = run(["-v", "ingest", str(path)], capsys)
+    assert code == 0 and "device AA" in out and "INFO: " in err and "1 device(s)" in err
+    code, out, err = run(["-q", "ingest", str(path)], capsys)
+    assert code == 0 and "device AA" in out and "INFO" not in err
+
+
+def test_output_onto_the_input_is_refused_and_the_input_kept(tmp_path, capsys):
+    path = good_file(tmp_path, "recording.csv")  # a recording with a .csv name
+    before = path.read_bytes()
+    code, _, err = run(["ingest", str(path), "-o", str(path)], capsys)
+    assert code == 2 and "refusing to overwrite it" in err
+    assert path.read_bytes() == before
+
+
+def test_usage_errors_and_unwritable_outputs_are_one_line_exit_2(tmp_path, capsys):
+    code, _, err = run(["ingest"], capsys)
+    assert code == 2 and err.strip() == ("error: gonioflow ingest: Missing argument 'FILE'. "
+                                         "(see --help)")
+    (tmp_path / "afile").write_text("x")
+    code, _, err = run(["ingest", str(good_file(tmp_path)), "-o",
+                        str(tmp_path / "afile" / "x.csv")], capsys)
+    assert code == 2 and "cannot be written" in err and err.count("\n") == 1
+
+
+def test_export_one_device_of_two(tmp_path, capsys):
+    head = {"AA": plux_header("AA", labels=("k",)),
+            "BB": plux_header("BB", labels=("m",), position=1)}
+    path = tmp_path / "two.txt"
+    path.write_bytes(opensignals_text(head, [[i, 0, 10 + i, i, 0, 20 + i] for i in range(4)]))
+    code, _, _ = run(["ingest", str(path), "--device", "BB", "-o", str(tmp_path / "b.csv")],
+                     capsys)
+    assert code == 0
+    df = pd.read_csv(tmp_path / "b.csv")
+    assert list(df.columns) == ["time_s", "BB.m_counts", "BB.DI"]
+    assert df["BB.m_counts"].tolist() == [20, 21, 22, 23]
+    code, _, err = run(["ingest", str(path), "--device", "CC", "-o", str(tmp_path / "c.csv")],
+                       capsys)
+    assert code == 2 and "no device 'CC'" in err
 
 
 def _refusals(tmp_path):

@@ -48,5 +48,5 @@ def test_sidecar_beside_a_recording_is_read(tmp_path):
     (tmp_path / "rec.txt").write_bytes(opensignals_text(head, rows))
     (tmp_path / "rec_EventsAnnotation.txt").write_text("AA\t1\t1\t0.002\t0.004\n")
     rec = read_recording(tmp_path / "rec.txt")
-    assert [(e.source, e.time_s) for e in rec.events] == [("DI", 0.005), ("annotation", 0.002)]
+    assert [(e.source, e.time_s) for e in rec.events] == [("annotation", 0.002), ("DI", 0.005)]
     assert any("rec_EventsAnnotation.txt" in n for n in rec.notes)

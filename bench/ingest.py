@@ -7,8 +7,10 @@ two baselines run in the same process on the same file:
 - re-reading the file once per channel (what some existing readers do).
 
 Targets (issue 2): under 0.5 s; no slower than one loadtxt pass (twice as fast is the aim);
-at least 5x faster than per-channel re-reading; peak memory under 5x the samples' own size
-(rows x columns x 8 bytes, nSeq and DI included).
+at least 5x faster than re-reading the file once per channel (six analog channels, each a
+``loadtxt(usecols=[c])`` pass); peak memory under 5x the samples' own size (rows x columns x 8
+bytes, nSeq and DI included), measured as the resident-memory increase of one read in a fresh
+process (tracemalloc alone misses pandas' C buffers).
 
 Run: ``python bench/ingest.py [--rows N] [--repeat K]``.
 """
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -106,9 +109,9 @@ def main() -> None:
             return np.loadtxt(path, dtype=np.int64, comments="#", delimiter="\t",
                               usecols=range(n_cols))
 
-        def per_channel():
+        def per_channel():  # once per analog channel; nSeq and DI dropped, as such readers do
             return [np.loadtxt(path, dtype=np.int64, comments="#", delimiter="\t", usecols=[c])
-                    for c in range(n_cols)]
+                    for c in range(2, n_cols)]
 
         rss = peak_rss_increase(path)  # first, in a fresh process
         rec = ours()
@@ -123,10 +126,20 @@ def main() -> None:
               f"{rss / 1e6:.1f} MB ({rss / own_bytes:.2f}x)")
         print(f"numpy.loadtxt, one pass  : {t_load:.3f} s, peak {m_load / 1e6:.1f} MB")
         print(f"loadtxt once per channel : {t_chan:.3f} s")
-        print(f"ratio loadtxt / gonioflow     : {t_load / t_ours:.2f}x (target >= 1, aim 2)")
-        print(f"ratio per-channel / gonioflow : {t_chan / t_ours:.2f}x (target >= 5)")
-        print(f"target under 0.5 s: {'met' if t_ours < 0.5 else 'NOT met'}; memory under 5x: "
-              f"{'met' if max(m_ours, rss) < 5 * own_bytes else 'NOT met'} (by RSS)")
+        def verdict(ok: bool) -> str:
+            return "met" if ok else "NOT met"
+
+        r_load, r_chan = t_load / t_ours, t_chan / t_ours
+        print(f"ratio loadtxt / gonioflow     : {r_load:.2f}x (target >= 1: {verdict(r_load >= 1)};"
+              f" aim 2: {verdict(r_load >= 2)})")
+        print(f"ratio per-channel / gonioflow : {r_chan:.2f}x (target >= 5: "
+              f"{verdict(r_chan >= 5)})")
+        print(f"under 0.5 s: {verdict(t_ours < 0.5)}; peak memory under 5x the samples' size: "
+              f"{verdict(max(m_ours, rss) < 5 * own_bytes)} (by RSS)")
+        print(f"cores available: {len(os.sched_getaffinity(0))} (the TXT reader tokenizes in "
+              "threads: on one core it runs about as fast as one loadtxt pass)")
+        print("times are of a warm in-process read; `gonioflow ingest` adds interpreter and "
+              "import start-up (about 0.5 s) and printing")
 
 
 if __name__ == "__main__":

@@ -86,6 +86,7 @@ def synth(what: str | None, output: Path | None, seed: int | None, repetitions: 
     drop = _checked("--drop", default_drop if drop is None else drop, 0, MAX_DROP)
     if is_session:
         target = _require_output(output, "session -o DIR")
+        target = target.absolute()
         _check_directory_target(target, force)
         files = model.session_files(seed=seed, repetitions=repetitions, drop=drop)
         _write_session(target, files)
@@ -137,8 +138,12 @@ def _check_directory_target(target: Path, force: bool) -> None:
     """Refuse a file in the way, or a non-empty directory without --force."""
     if target.exists() and not target.is_dir():
         raise InputError(str(target), "exists and is not a directory")
-    if target.is_dir() and any(target.iterdir()) and not force:
-        raise InputError(str(target), "directory exists and is not empty; --force replaces it")
+    if target.is_dir() and any(target.iterdir()):
+        if not force:
+            raise InputError(str(target), "directory exists and is not empty; --force replaces it")
+        if not (target / "session.json").is_file():
+            raise InputError(str(target), "is not empty and is not a synth session (no "
+                             "session.json): --force replaces only a session")
 
 
 def _write_session(target: Path, files: dict[str, bytes]) -> None:

@@ -470,10 +470,18 @@ def test_cli_does_not_overwrite_without_force(tmp_path):
     assert isinstance(result.exception, InputError)
     assert "not empty" in result.exception.what and "--force" in result.exception.what
     assert [p.name for p in out.iterdir()] == ["mine.txt"]
+    # --force replaces a session, never a folder of someone's own files
+    result = _run(["session", "-o", str(out), "--force", "--seed", "3"])
+    assert isinstance(result.exception, InputError) and "not a synth session" in (
+        result.exception.what)
+    assert [p.name for p in out.iterdir()] == ["mine.txt"]
+    (out / "mine.txt").unlink()
+    assert _run(["session", "-o", str(out), "--seed", "2", "--repetitions", "1"]).exit_code == 0
+    (out / "extra.txt").write_text("left by a user in a session folder")
     result = _run(["session", "-o", str(out), "--force", "--seed", "3"])
     assert result.exit_code == 0, result.output
     names = {p.name for p in out.iterdir()}
-    assert "mine.txt" not in names and "calibration.txt" in names
+    assert "extra.txt" not in names and "calibration.txt" in names
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s"]  # no temporary left behind
     # a file where the directory should go is refused even with --force
     (tmp_path / "f").write_text("x")

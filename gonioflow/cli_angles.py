@@ -1,0 +1,110 @@
+"""``gonioflow angles``: calibrated, filtered, resampled joint angles (the Angles CSV)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from gonioflow.errors import InputError
+
+
+@click.command("angles")
+@click.argument("file", type=click.Path(path_type=Path))
+@click.option("--calibration", "cal_path", type=click.Path(path_type=Path), required=True,
+              help="Calibration JSON written by `gonioflow calibrate` for this device.")
+@click.option("-o", "--output", type=click.Path(path_type=Path),
+              help="Angles CSV to write (time_s, hip_flexion_deg, knee_flexion_deg, "
+                   "ankle_dorsiflexion_deg).")
+@click.option("--cutoff-hz", type=float, default=6.0, show_default=True,
+              help="Low-pass cutoff (zero-phase Butterworth).")
+@click.option("--order", type=int, default=5, show_default=True,
+              help="Butterworth order per pass (the forward-backward response has twice it).")
+@click.option("--winter", "winter_correction", is_flag=True,
+              help="Winter's dual-pass correction: the zero-phase response is -3 dB at the "
+                   "cutoff (without it, lower).")
+@click.option("--rate-hz", type=float, default=50.0, show_default=True, help="Output rate.")
+@click.option("--derivatives", "with_derivatives", is_flag=True,
+              help="Add velocity (_dps), acceleration (_dps2) and jerk (_dps3) columns.")
+@click.option("--method", type=click.Choice(["filtered", "kalman"]), default="filtered",
+              show_default=True, help="Derivative method.")
+@click.option("--max-gap-ms", type=float, default=20.0, show_default=True,
+              help="Longest dropped-sample gap filled by interpolation.")
+@click.option("--split-gaps", is_flag=True, help="Split the recording at longer gaps instead "
+              "of refusing it.")
+@click.option("--plot", "plot_path", type=click.Path(path_type=Path),
+              help="Draw raw (nominal), calibrated and filtered angles per joint to a PNG.")
+@click.option("--suggest-cutoff", is_flag=True,
+              help="Print the cutoff Winter's residual analysis suggests for each joint.")
+def angles(file: Path, cal_path: Path, output: Path | None, cutoff_hz: float, order: int,
+           winter_correction: bool, rate_hz: float, with_derivatives: bool, method: str,
+           max_gap_ms: float, split_gaps: bool, plot_path: Path | None,
+           suggest_cutoff: bool) -> None:
+    """Calibrated, filtered joint angles of FILE, resampled for the robot (50 Hz by default)."""
+    from gonioflow.angles_csv import format_angles_csv
+    from gonioflow.atomic import write_text_atomic
+    from gonioflow.calibrate import Calibration
+    from gonioflow.filters.conditioning import angles_frame
+    from gonioflow.ingest import read_recording
+
+    if output is None and not suggest_cutoff and plot_path is None:
+        raise InputError(str(file), "nothing to do: give -o ANGLES.csv (or --plot, "
+                         "--suggest-cutoff)")
+    if output is not None and output.suffix.lower() != ".csv":
+        raise InputError(str(output), "the Angles output must be a .csv file")
+    if plot_path is not None and plot_path.suffix.lower() != ".png":
+        raise InputError(str(plot_path), "the plot must be a .png file")
+    if rate_hz <= 0 or order < 1 or max_gap_ms < 0:
+        raise InputError(str(file), "--rate-hz must be > 0, --order >= 1, --max-gap-ms >= 0")
+    from gonioflow.cli import refuse_overwriting_input
+
+    for out in (output, plot_path):
+        if out is not None:
+            refuse_overwriting_input(out, file, cal_path)
+    cal = Calibration.from_dict(_read_json(cal_path), source=str(cal_path))
+    rec = read_recording(file)
+    result = angles_frame(rec, cal, cutoff_hz=cutoff_hz, order=order, rate_hz=rate_hz,
+                          with_derivatives=with_derivatives, method=method,
+                          max_gap_s=max_gap_ms / 1000.0, split_gaps=split_gaps,
+                          winter_correction=winter_correction, cal_source=str(cal_path))
+    if suggest_cutoff:
+        _print_suggestions(rec, result)
+    if output is not None:
+        write_text_atomic(output, format_angles_csv(result.frame))
+        filled = result.report["gaps_filled"]
+        click.echo(f"{len(result.frame)} rows at {rate_hz:g} Hz written to {output}"
+                   + (f"; {len(filled)} gap(s) filled" if filled else "")
+                   + (f"; split at {result.report['split_at_s']}" if split_gaps
+                      and result.report["split_at_s"] else ""))
+    if plot_path is not None:
+        from gonioflow.atomic import write_bytes_atomic
+        from gonioflow.plot_angles import conditioning_png
+
+        write_bytes_atomic(plot_path, conditioning_png(rec, cal, result))
+        click.echo(f"plot written to {plot_path}")
+
+
+def _read_json(path: Path) -> object:
+    if not path.is_file():
+        raise InputError(str(path), "no such file" if not path.exists() else "is not a file")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(str(path), f"not readable JSON ({exc})") from None
+
+
+def _print_suggestions(rec, result) -> None:
+    from gonioflow.angles_csv import ANGLE_NAMES
+    from gonioflow.filters.errors import FilterInputError
+    from gonioflow.filters.residual import residual_analysis
+
+    fs_hz = rec.devices[0].sampling_rate_hz
+    for k, name in enumerate(ANGLE_NAMES):
+        try:
+            ra = residual_analysis(result.calibrated_deg[:, k], fs_hz=fs_hz)
+        except FilterInputError as exc:
+            click.echo(f"{name}: no suggestion ({exc})")
+            continue
+        click.echo(f"{name}: Winter's residual analysis suggests a cutoff of "
+                   f"{ra.suggested_cutoff_hz:.1f} Hz")

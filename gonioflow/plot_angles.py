@@ -1,0 +1,66 @@
+"""The conditioning plot of ``gonioflow angles --plot``: raw, calibrated and filtered angles.
+
+matplotlib is imported here only, when a plot is asked for (the Agg backend: no display needed).
+"""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from gonioflow.angles_csv import ANGLE_NAMES
+from gonioflow.ingest.transfer import nominal_gonio_deg
+
+
+def conditioning_png(rec, cal, result) -> bytes:
+    """PNG bytes: per joint, the nominal-degree raw signal, the calibrated and the filtered one.
+
+    Parameters
+    ----------
+    rec : Recording
+        The recording.
+    cal : Calibration
+        Its calibration (gives each joint's channel).
+    result : Conditioned
+        What :func:`gonioflow.filters.conditioning.angles_frame` returned.
+
+    Examples
+    --------
+    >>> from gonioflow.synth import synth_calibration, synth_exercise
+    >>> from gonioflow.calibrate import calibrate_recording, parse_protocol
+    >>> from gonioflow.filters.conditioning import angles_frame
+    >>> c = synth_calibration(seed=3)
+    >>> cal = calibrate_recording(c.recording, parse_protocol(c.protocol_toml, source="p"))
+    >>> ex = synth_exercise("heel_slide", seed=3, repetitions=1)
+    >>> conditioning_png(ex.recording, cal, angles_frame(ex.recording, cal))[:4]
+    b'\\x89PNG'
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    dev = rec.devices[0]
+    fig, axes = plt.subplots(len(ANGLE_NAMES), 1, figsize=(10, 8), sharex=True)
+    for k, (ax, name) in enumerate(zip(np.atleast_1d(axes), ANGLE_NAMES, strict=True)):
+        jc = cal.joints[name.split("_")[0]]
+        ch = dev.channels[dev.channel(jc.channel)]
+        raw = nominal_gonio_deg(dev.samples[:, dev.channel(jc.channel)],
+                                resolution_bits=ch.resolution_bits or 16)
+        ax.plot(result.time_s, raw, color="0.75", lw=0.8, label=f"raw {jc.channel} (nominal)")
+        ax.plot(result.time_s, result.calibrated_deg[:, k], color="tab:blue", lw=0.8,
+                label="calibrated")
+        ax.plot(result.frame["time_s"], result.frame[name], color="tab:red", lw=1.2,
+                label=f"filtered, {result.report['rate_hz']:g} Hz")
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    np.atleast_1d(axes)[-1].set_xlabel("time_s")
+    fig.suptitle(f"{rec.source}: {result.report['filter']['order']}th-order Butterworth, "
+                 f"{result.report['filter']['cutoff_hz']:g} Hz, zero-phase")
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    return buf.getvalue()

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gonioflow.filters import _validate
-from gonioflow.filters.butterworth import lowpass
+from gonioflow.filters.butterworth import lowpass, lowpass_min_samples
 from gonioflow.filters.errors import FilterInputError
 
 
@@ -101,7 +101,8 @@ def residual_analysis(
         Sampling rate.
     cutoffs_hz : array_like, optional
         Cutoffs to try (at least 4, increasing, each below Nyquist); default
-        :func:`default_cutoffs_hz`.
+        :func:`default_cutoffs_hz`, from the lowest cutoff the signal is long enough for (the
+        low-pass pads ``3 fs / cutoff`` samples at each end).
     order, winter_correction
         The low-pass's, as :func:`gonioflow.filters.lowpass`.
     tail_start_hz : float, optional
@@ -123,7 +124,15 @@ def residual_analysis(
         raise FilterInputError(
             f"residual_analysis takes one channel (1-D), got shape {arr.shape}; pass x[:, i]"
         )
-    cut = default_cutoffs_hz(fs) if cutoffs_hz is None else np.asarray(cutoffs_hz, dtype=float)
+    if cutoffs_hz is None:  # the default grid, from the lowest cutoff this signal is long for
+        cut = default_cutoffs_hz(fs)
+        cut = cut[[lowpass_min_samples(fs_hz=fs, cutoff_hz=float(c), order=order) <= arr.size
+                   for c in cut]]
+        if cut.size < 4:
+            raise FilterInputError(f"recording too short for residual analysis: {arr.size} "
+                                   f"samples ({arr.size / fs:.3f} s)")
+    else:
+        cut = np.asarray(cutoffs_hz, dtype=float)
     if cut.ndim != 1 or cut.size < 4 or not np.all(np.diff(cut) > 0):
         raise FilterInputError("cutoffs_hz must be at least 4 increasing frequencies")
     for c in (cut[0], cut[-1]):

@@ -87,6 +87,9 @@ def test_refusals():
     with pytest.raises(FilterInputError, match="Nyquist"):
         residual_analysis(np.zeros(5000), fs_hz=50, cutoffs_hz=[1, 5, 10, 25])
     with pytest.raises(FilterInputError, match="too short"):
-        residual_analysis(np.zeros(500), fs_hz=FS)                # 0.5 Hz needs 6 s of data
+        residual_analysis(np.zeros(100), fs_hz=FS)  # even 25 Hz needs 121 samples
+    # a short signal is analysed from the lowest cutoff it is long enough for (0.5 Hz needs 6 s)
+    short = residual_analysis(make_signal(duration=2.0), fs_hz=FS)
+    assert short.cutoffs_hz[0] >= 1.5 and short.cutoffs_hz[0] < 2.0
     with pytest.raises(FilterInputError, match="fewer than 2"):
         residual_analysis(make_signal(duration=10.0), fs_hz=FS, tail_start_hz=24.9)

@@ -179,38 +179,56 @@ def export_samples(rec: object, output: Path, *, units: str) -> None:
 def demo_cmd(output: Path) -> None:
     """Run the pipeline on the session bundled in data/ and say where the results are.
 
-    Today that is the ingest stage: every recording of the bundled session is read, summarized
-    (written as <name>.summary.json) and exported as CSV in nominal degrees. Calibration, angles,
-    references and replay join the demo as their stages land.
+    Today: every recording is read and summarized (<name>.summary.json); the calibration
+    recording is calibrated from its protocol (calibration.json); each exercise becomes 50 Hz
+    joint angles with derivatives (<name>_angles.csv) and a plot (<name>_angles.png).
+    References and replay join the demo as their stages land.
     """
-    from gonioflow.atomic import atomic_path, write_text_atomic
+    from gonioflow.angles_csv import format_angles_csv
+    from gonioflow.atomic import write_bytes_atomic, write_text_atomic
+    from gonioflow.calibrate import calibrate_recording, parse_protocol
+    from gonioflow.filters.conditioning import angles_frame
     from gonioflow.ingest import read_recording
     from gonioflow.ingest.summary import summarize
+    from gonioflow.plot_angles import conditioning_png
 
     session = bundled_session_dir()
-    files = sorted(session.glob("*.txt"))
-    recordings = [f for f in files if not f.name.endswith("_EventsAnnotation.txt")]
-    if not recordings:
-        raise InputError(str(session), "no recordings in the bundled session")
+    calibration = session / "calibration.txt"
+    protocol_path = session / "calibration_protocol.toml"
+    exercises = sorted(p for p in session.glob("[0-9][0-9]_*.txt")
+                       if not p.stem.endswith("_truth"))
+    if not calibration.is_file() or not protocol_path.is_file() or not exercises:
+        raise InputError(str(session), "the bundled session is incomplete")
     if output.exists() and not output.is_dir():
         raise InputError(str(output), "exists and is not a folder")
-    output.mkdir(parents=True, exist_ok=True)
-    for path in recordings:
+
+    rec = read_recording(calibration)
+    cal = calibrate_recording(rec, parse_protocol(protocol_path.read_text(),
+                                                  source=str(protocol_path)), sha256=rec.sha256)
+    write_text_atomic(output / "calibration.summary.json", json.dumps(summarize(rec), indent=2))
+    write_text_atomic(output / "calibration.json", json.dumps(cal.to_dict(), indent=2) + "\n")
+    gains = ", ".join(f"{j} {jc.gain_counts_per_deg:.1f}" for j, jc in cal.joints.items())
+    click.echo(f"{calibration.name}: {len(rec.events)} button events; gains (counts/deg): "
+               f"{gains}" + (f"; {len(cal.warnings)} warning(s)" if cal.warnings else ""))
+    for path in exercises:
         rec = read_recording(path)
-        s = summarize(rec)
-        dev = s["devices"][0]
-        with atomic_path(output / f"{path.stem}.summary.json") as tmp:
-            tmp.write_text(json.dumps(s, indent=2))
-        export_samples(rec, output / f"{path.stem}_nominal_deg.csv", units="deg")
-        click.echo(
-            f"{path.name}: {len(dev['channels'])} channels at {dev['sampling_rate_hz']:g} Hz, "
-            f"{s['duration_s']:.1f} s, {len(s['events'])} events, "
-            f"{dev['gaps']['dropped_samples']} dropped samples"
-        )
+        write_text_atomic(output / f"{path.stem}.summary.json",
+                          json.dumps(summarize(rec), indent=2))
+        result = angles_frame(rec, cal, with_derivatives=True, cal_source="calibration.json")
+        write_text_atomic(output / f"{path.stem}_angles.csv", format_angles_csv(result.frame))
+        write_bytes_atomic(output / f"{path.stem}_angles.png",
+                           conditioning_png(rec, cal, result))
+        ranges = ", ".join(
+            f"{name.split('_')[0]} {result.frame[name].min():.0f}..{result.frame[name].max():.0f}"
+            for name in result.frame.columns[1:4])
+        click.echo(f"{path.name}: {len(result.frame)} rows at 50 Hz, "
+                   f"{len(result.report['gaps_filled'])} gap(s) filled; deg: {ranges}")
     write_text_atomic(output / "README.txt",
-                      "gonioflow demo output: per recording a summary (JSON) and its samples in "
-                      "nominal degrees (CSV).\nLater stages (calibration, angles, references, "
-                      "replay) will add their outputs here.\n")
+                      "gonioflow demo output, from the bundled synthetic session:\n"
+                      "- calibration.json: the two-point calibration from the button events\n"
+                      "- <exercise>_angles.csv / .png: calibrated, filtered 50 Hz angles\n"
+                      "- <recording>.summary.json: what each recording holds\n"
+                      "References and replay will add their outputs here.\n")
     click.echo(f"demo output in {output.resolve()}")
 
 

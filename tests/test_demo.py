@@ -1,0 +1,37 @@
+"""`gonioflow demo` on the bundled session: it runs, and its angles match the bundled truth."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gonioflow.cli import bundled_session_dir, main
+
+
+def test_demo_writes_calibration_and_angles_that_match_the_truth(tmp_path, capsys):
+    out = tmp_path / "demo"
+    with pytest.raises(SystemExit) as exc:
+        main(["demo", "-o", str(out)])
+    assert exc.value.code == 0
+    assert f"demo output in {out.resolve()}" in capsys.readouterr().out
+    session = bundled_session_dir()
+    truth_cal = json.loads((session / "calibration_truth.json").read_text())
+    cal = json.loads((out / "calibration.json").read_text())
+    for joint, t in truth_cal["joints"].items():
+        assert cal["joints"][joint]["gain_counts_per_deg"] == pytest.approx(
+            t["gain_counts_per_deg"], rel=0.005)
+    exercises = sorted(session.glob("0*_truth.csv"))
+    assert len(exercises) == 6
+    for truth_path in exercises:
+        stem = truth_path.name.removesuffix("_truth.csv")
+        angles = pd.read_csv(out / f"{stem}_angles.csv")
+        truth = pd.read_csv(truth_path)
+        t = angles["time_s"].to_numpy()
+        keep = (t > 0.5) & (t < t[-1] - 0.5)
+        for col in ("hip_flexion_deg", "knee_flexion_deg", "ankle_dorsiflexion_deg"):
+            err = angles[col].to_numpy()[keep] - np.interp(t[keep], truth["time_s"], truth[col])
+            assert np.max(np.abs(err)) < 1.5, (stem, col)
+        assert (out / f"{stem}_angles.png").read_bytes()[:4] == b"\x89PNG"

@@ -47,7 +47,17 @@ def derivative_columns(angle_column: str) -> list[str]:
 
 
 def format_angles_csv(frame: pd.DataFrame) -> str:
-    """The CSV text of an angles DataFrame (time to 1 us, values to 1e-6)."""
+    """The CSV text of an angles DataFrame (time to 1 us, values to 1e-6).
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> df = pd.DataFrame({"time_s": [0.0, 0.02], "knee_flexion_deg": [1.5, 2.0000004]})
+    >>> print(format_angles_csv(df), end="")
+    time_s,knee_flexion_deg
+    0.000000,1.500000
+    0.020000,2.000000
+    """
     return frame.to_csv(index=False, float_format="%.6f", lineterminator="\n")
 
 
@@ -59,6 +69,16 @@ def parse_angles_csv(text: str, *, source: str) -> pd.DataFrame:
     InputError
         Missing columns, unknown columns, a non-numeric or non-finite value (its line and column),
         a time axis that does not strictly increase (its line), fewer than two rows.
+
+    Examples
+    --------
+    >>> head = "time_s,hip_flexion_deg,knee_flexion_deg,ankle_dorsiflexion_deg\n"
+    >>> parse_angles_csv(head + "0.00,1,2,3\n0.02,1,2,4\n", source="a.csv").shape
+    (2, 4)
+    >>> parse_angles_csv(head + "0.00,1,2,3\n0.00,1,2,4\n", source="a.csv")
+    Traceback (most recent call last):
+    ...
+    gonioflow.errors.InputError: a.csv: time_s does not strictly increase, line 3
     """
     import pandas as pd
 

@@ -976,7 +976,13 @@ def truth_csv(truth: pd.DataFrame) -> bytes:
 
 
 def json_bytes(obj: Any) -> bytes:
-    """JSON as written beside recordings: two-space indent, key order kept, final newline."""
+    """JSON as written beside recordings: two-space indent, key order kept, final newline.
+
+    Examples
+    --------
+    >>> json_bytes({"seed": 3, "joints": ["hip"]})
+    b'{\n  "seed": 3,\n  "joints": [\n    "hip"\n  ]\n}\n'
+    """
     return (json.dumps(obj, indent=2) + "\n").encode("utf-8")
 
 

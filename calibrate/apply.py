@@ -34,6 +34,22 @@ def check_calibration_fits(rec: Recording, cal: Calibration, *, cal_source: str)
     ------
     InputError
         Naming what differs.
+
+    Examples
+    --------
+    >>> import dataclasses
+    >>> from gonioflow.synth import synth_calibration
+    >>> from gonioflow.calibrate import calibrate_recording, parse_protocol
+    >>> c = synth_calibration(seed=3)
+    >>> cal = calibrate_recording(c.recording, parse_protocol(c.protocol_toml, source="p"))
+    >>> check_calibration_fits(c.recording, cal, cal_source="cal.json")   # fits: no error
+    >>> dev = dataclasses.replace(c.recording.devices[0], name="00:07:80:00:00:01")
+    >>> other = dataclasses.replace(c.recording, devices=[dev], source="other.txt")
+    >>> try:
+    ...     check_calibration_fits(other, cal, cal_source="cal.json")
+    ... except InputError as exc:
+    ...     print(exc.what)
+    calibration is for device 00:07:80:15:3C:CD, but other.txt was recorded with 00:07:80:00:00:01
     """
     dev = calibration_device(rec)
     want = cal.recording.get("device", {})
@@ -73,6 +89,22 @@ def apply_calibration(
         Sample number of each row.
     angles_deg : ndarray, shape (n_rows, 3)
         Columns in :data:`gonioflow.joints.JOINTS` order.
+
+    Examples
+    --------
+    >>> from gonioflow.synth import synth_calibration
+    >>> from gonioflow.calibrate import calibrate_recording, parse_protocol
+    >>> c = synth_calibration(seed=3)
+    >>> cal = calibrate_recording(c.recording, parse_protocol(c.protocol_toml, source="p"))
+    >>> t_s, sample_index, angles_deg = apply_calibration(c.recording, cal)
+    >>> angles_deg.shape == (c.recording.devices[0].n_rows, 3)
+    True
+    >>> press = c.info["presses"][3]                 # the knee held at 93 deg
+    >>> press["joint"], press["angle_deg"]
+    ('knee', 93.0)
+    >>> row = int(np.searchsorted(t_s, press["time_s"]))
+    >>> round(float(angles_deg[row, JOINTS.index("knee")]))
+    93
     """
     check_calibration_fits(rec, cal, cal_source=cal_source)
     dev = rec.devices[0]

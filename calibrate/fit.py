@@ -45,6 +45,19 @@ def calibration_device(rec: Recording) -> Device:
     ------
     InputError
         A recording with several devices (not supported yet) or without analog channels.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gonioflow.recording import Channel, Device, Recording
+    >>> dev = Device("AA", "biosignalsplux", 1000.0, [Channel(1, "knee", "GONIO", 16)],
+    ...              np.zeros((10, 1), dtype=np.int64), np.arange(10))
+    >>> calibration_device(Recording([dev], "opensignals-txt", "c.txt")).name
+    'AA'
+    >>> calibration_device(Recording([dev, dev], "opensignals-txt", "c.txt"))
+    Traceback (most recent call last):
+    ...
+    gonioflow.errors.InputError: c.txt: calibration needs a recording of one device, this one has 2
     """
     if len(rec.devices) != 1:
         raise InputError(rec.source, f"calibration needs a recording of one device, this one has "
@@ -59,7 +72,23 @@ def calibration_device(rec: Recording) -> Device:
 
 
 def event_times(rec: Recording, device: Device) -> list[float]:
-    """Times of the recording's button events: the device's DI edges, else its annotations."""
+    """Times of the recording's button events: the device's DI edges, else its annotations.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gonioflow.recording import Channel, Device, Event, Recording
+    >>> dev = Device("AA", "biosignalsplux", 1000.0, [Channel(1, "knee", "GONIO", 16)],
+    ...              np.zeros((10, 1), dtype=np.int64), np.arange(10))
+    >>> rec = Recording([dev], "opensignals-txt", "c.txt",
+    ...                 events=[Event(0.002, "AA", "annotation", label="a1"),
+    ...                         Event(0.005, "AA", "DI", row=5)])
+    >>> event_times(rec, dev)          # DI edges win over annotations
+    [0.005]
+    >>> rec.events = rec.events[:1]    # no DI edge: the annotations are the events
+    >>> event_times(rec, dev)
+    [0.002]
+    """
     digital = [e.time_s for e in rec.events if e.device == device.name and e.source != "annotation"]
     if digital:
         return digital
@@ -67,7 +96,18 @@ def event_times(rec: Recording, device: Device) -> list[float]:
 
 
 def nominal_gains(device: Device) -> np.ndarray:
-    """PLUX's nominal GONIO gain (counts per degree) of each channel."""
+    """PLUX's nominal GONIO gain (counts per degree) of each channel.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gonioflow.recording import Channel, Device
+    >>> dev = Device("AA", "biosignalsplux", 1000.0,
+    ...              [Channel(1, "knee", "GONIO", 16), Channel(2, "hip", "GONIO", 12)],
+    ...              np.zeros((1, 2), dtype=np.int64), np.arange(1))
+    >>> nominal_gains(dev).round(2).tolist()
+    [198.57, 12.41]
+    """
     return np.array([nominal_counts_per_deg(resolution_bits=ch.resolution_bits or 16)
                      for ch in device.channels])
 
@@ -81,6 +121,22 @@ def event_holds(rec: Recording, protocol: Protocol, *, window_s: float = DEFAULT
     InputError
         The protocol lists more or fewer button presses than the recording has events, or an
         event lies outside the recording.
+
+    Examples
+    --------
+    >>> from gonioflow.synth import synth_calibration
+    >>> from gonioflow.calibrate.protocol import parse_protocol
+    >>> c = synth_calibration(seed=3)
+    >>> protocol = parse_protocol(c.protocol_toml, source="p")
+    >>> holds = event_holds(c.recording, protocol)
+    >>> [h.time_s for h in holds] == [p["time_s"] for p in c.info["presses"]]
+    True
+    >>> bool(max(float(h.motion_deg.max()) for h in holds) < 0.5)   # every joint held still
+    True
+    >>> event_holds(c.recording, Protocol(protocol.events[:2]))
+    Traceback (most recent call last):
+    ...
+    gonioflow.errors.InputError: calibration.txt: the protocol lists 2 button presses but the ...
     """
     dev = calibration_device(rec)
     recorded = event_times(rec, dev)
@@ -135,6 +191,16 @@ def calibrate_recording(
     InputError
         Events that do not match the protocol, a moving joint at an event, an ambiguous or unknown
         montage, a joint with fewer than two points, two points with the same angle or raw value.
+
+    Examples
+    --------
+    >>> from gonioflow.synth import synth_calibration
+    >>> from gonioflow.calibrate.protocol import parse_protocol
+    >>> c = synth_calibration(seed=3)
+    >>> events = parse_protocol(c.protocol_toml, source="p").events
+    >>> cal = calibrate_recording(c.recording, Protocol(events))   # no [montage]: detected
+    >>> {joint: jc.channel for joint, jc in cal.joints.items()}, cal.warnings
+    ({'hip': 'hip_fe', 'knee': 'knee_fe', 'ankle': 'ankle_fe'}, ())
     """
     dev = calibration_device(rec)
     holds = event_holds(rec, protocol, window_s=window_s)
@@ -202,7 +268,17 @@ def calibrate_recording(
 
 
 def channel_layout(device: Device) -> list[dict]:
-    """The channel layout a calibration is bound to: number, label, sensor, resolution."""
+    """The channel layout a calibration is bound to: number, label, sensor, resolution.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gonioflow.recording import Channel, Device
+    >>> dev = Device("AA", "biosignalsplux", 1000.0, [Channel(3, "knee_fe", "GONIO", 16)],
+    ...              np.zeros((1, 1), dtype=np.int64), np.arange(1))
+    >>> channel_layout(dev)
+    [{'number': 3, 'label': 'knee_fe', 'sensor': 'GONIO', 'resolution_bits': 16}]
+    """
     return [{"number": ch.number, "label": ch.label, "sensor": ch.sensor,
              "resolution_bits": ch.resolution_bits} for ch in device.channels]
 

@@ -79,6 +79,20 @@ def hold_at(device: Device, time_s: float, *, window_s: float = DEFAULT_WINDOW_S
     ------
     ValueError
         If the window holds fewer than 5 samples (event outside the recording).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gonioflow.recording import Channel, Device
+    >>> dev = Device("AA", "biosignalsplux", 1000.0, [Channel(1, "knee", "GONIO", 16)],
+    ...              np.full((1000, 1), 40000, dtype=np.int64), np.arange(1000))
+    >>> h = hold_at(dev, 0.1)          # the 0.5 s window is clipped to the recording's start
+    >>> h.window_s, float(h.raw_counts[0])
+    ((0.0, 0.35), 40000.0)
+    >>> hold_at(dev, 5.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: t = 5.000 s is outside the recording (or too near its end)
     """
     t = device.time_s
     lo = np.searchsorted(t, time_s - window_s / 2, side="left")

@@ -31,7 +31,16 @@ class MontageError(ValueError):
 
 
 def channel_changes_deg(holds: list[Hold], gains_counts_per_deg: np.ndarray) -> np.ndarray:
-    """Per channel, the spread (max - min) of the held values over a joint's events, in degrees."""
+    """Per channel, the spread (max - min) of the held values over a joint's events, in degrees.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> h = lambda *raw: Hold(0.0, np.array(raw, float), np.zeros(len(raw)), (0.0, 0.0))
+    >>> holds = [h(32768, 32768), h(34754, 32700), h(33000, 32768)]
+    >>> channel_changes_deg(holds, np.array([198.6, -198.6])).round(2).tolist()
+    [10.0, 0.34]
+    """
     raw = np.stack([h.raw_counts for h in holds])
     return (raw.max(axis=0) - raw.min(axis=0)) / np.abs(gains_counts_per_deg)
 
@@ -68,6 +77,20 @@ def detect_montage(
     ------
     MontageError
         Ambiguous or impossible choice; the message names the candidates and their changes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> h = lambda *raw: Hold(0.0, np.array(raw, float), np.zeros(len(raw)), (0.0, 0.0))
+    >>> knee = {"knee": [h(30000, 30000), h(40000, 38000)]}   # both channels moved
+    >>> gains = np.array([198.6, 198.6])
+    >>> try:
+    ...     detect_montage(["a", "b"], knee, gains_counts_per_deg=gains)
+    ... except MontageError as exc:
+    ...     print(exc)
+    the knee channel is ambiguous: candidates a 50.4 deg, b 40.3 deg; give [montage]
+    >>> detect_montage(["a", "b"], knee, gains_counts_per_deg=gains, candidates=[1])
+    {'knee': 'b'}
     """
     cols = list(range(len(labels))) if candidates is None else list(candidates)
     chosen: dict[str, str] = {}

@@ -73,6 +73,18 @@ def parse_protocol(text: str, *, source: str) -> Protocol:
     InputError
         Invalid TOML, no events, an unknown joint, a missing or non-finite angle or time, a
         montage naming an unknown joint.
+
+    Examples
+    --------
+    >>> p = parse_protocol('[montage]\\nknee = "knee_fe"\\n'
+    ...                    '[[event]]\\njoint = "knee"\\nangle_deg = 90\\ntime_s = 12.5\\n',
+    ...                    source="p.toml")
+    >>> p.montage, p.events
+    ({'knee': 'knee_fe'}, (ProtocolEvent(joint='knee', angle_deg=90.0, time_s=12.5),))
+    >>> parse_protocol('[[event]]\\njoint = "elbow"\\nangle_deg = 0\\n', source="p.toml")
+    Traceback (most recent call last):
+    ...
+    gonioflow.errors.InputError: p.toml: joint 'elbow' is not one of hip, knee, ankle, event 1
     """
     try:
         data = tomllib.loads(text)
@@ -127,7 +139,22 @@ def _number(value: object, key: str, source: str, where: str) -> float:
 
 
 def format_protocol(protocol: Protocol) -> str:
-    """The protocol as TOML text that :func:`parse_protocol` reads back to the same protocol."""
+    """The protocol as TOML text that :func:`parse_protocol` reads back to the same protocol.
+
+    Examples
+    --------
+    >>> p = Protocol((ProtocolEvent("hip", 90.0, time_s=12.5),), {"hip": "hip_fe"})
+    >>> print(format_protocol(p), end="")
+    # gonioflow calibration protocol: one [[event]] per button press, in order.
+    <BLANKLINE>
+    [montage]
+    hip = "hip_fe"
+    <BLANKLINE>
+    [[event]]
+    joint = "hip"
+    angle_deg = 90.0
+    time_s = 12.5
+    """
     lines = ["# gonioflow calibration protocol: one [[event]] per button press, in order.", ""]
     if protocol.montage:
         lines.append("[montage]")

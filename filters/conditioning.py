@@ -118,6 +118,20 @@ def angles_frame(
     InputError
         A calibration for another device or layout, a gap too long, a recording too short for
         the filter, a cutoff at or above the input's or the output's Nyquist frequency.
+
+    Examples
+    --------
+    >>> from gonioflow.synth import synth_calibration
+    >>> from gonioflow.calibrate import calibrate_recording, parse_protocol
+    >>> c = synth_calibration(seed=3)
+    >>> cal = calibrate_recording(c.recording, parse_protocol(c.protocol_toml, source="p"))
+    >>> res = angles_frame(c.recording, cal, with_derivatives=True)
+    >>> [col for col in res.frame.columns if col.startswith("knee")]
+    ['knee_flexion_deg', 'knee_flexion_dps', 'knee_flexion_dps2', 'knee_flexion_dps3']
+    >>> held = res.frame[res.frame["time_s"].between(10.1, 10.3)]   # knee held at 93 deg
+    >>> knee_deg, knee_dps = held["knee_flexion_deg"], held["knee_flexion_dps"]
+    >>> round(float(knee_deg.mean())), bool(knee_dps.abs().max() < 2)
+    (93, True)
     """
     import pandas as pd
 

@@ -117,6 +117,16 @@ def residual_analysis(
     ------
     FilterInputError
         x not 1-D, too short for the lowest cutoff's filter, non-finite; bad cutoffs.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> noise = np.random.default_rng(1).normal(0, 0.2, 2000)   # 20 s at 100 Hz, no signal
+    >>> res = residual_analysis(noise, fs_hz=100, cutoffs_hz=np.arange(1.0, 31.0, 1.0))
+    >>> round(res.noise_floor, 1), res.tail_slope < 0, res.suggested_cutoff_hz
+    (0.2, True, None)
+    >>> res.note.startswith("the residual is already at or below the noise floor")
+    True
     """
     fs = _validate.positive_rate(fs_hz, "fs_hz")
     arr = _validate.signal(x)

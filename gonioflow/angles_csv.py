@@ -72,10 +72,10 @@ def parse_angles_csv(text: str, *, source: str) -> pd.DataFrame:
 
     Examples
     --------
-    >>> head = "time_s,hip_flexion_deg,knee_flexion_deg,ankle_dorsiflexion_deg\n"
-    >>> parse_angles_csv(head + "0.00,1,2,3\n0.02,1,2,4\n", source="a.csv").shape
+    >>> head = "time_s,hip_flexion_deg,knee_flexion_deg,ankle_dorsiflexion_deg\\n"
+    >>> parse_angles_csv(head + "0.00,1,2,3\\n0.02,1,2,4\\n", source="a.csv").shape
     (2, 4)
-    >>> parse_angles_csv(head + "0.00,1,2,3\n0.00,1,2,4\n", source="a.csv")
+    >>> parse_angles_csv(head + "0.00,1,2,3\\n0.00,1,2,4\\n", source="a.csv")
     Traceback (most recent call last):
     ...
     gonioflow.errors.InputError: a.csv: time_s does not strictly increase, line 3

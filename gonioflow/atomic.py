@@ -91,9 +91,9 @@ def write_bytes_atomic(target: str | Path, data: bytes) -> None:
     --------
     >>> import tempfile, pathlib
     >>> d = pathlib.Path(tempfile.mkdtemp())
-    >>> write_bytes_atomic(d / "sub" / "c.bin", b"\x00\x01")   # makes the missing folder
+    >>> write_bytes_atomic(d / "sub" / "c.bin", b"\\x00\\x01")   # makes the missing folder
     >>> (d / "sub" / "c.bin").read_bytes(), sorted(p.name for p in (d / "sub").iterdir())
-    (b'\x00\x01', ['c.bin'])
+    (b'\\x00\\x01', ['c.bin'])
     """
     with atomic_path(target) as tmp:
         tmp.write_bytes(data)
@@ -106,8 +106,8 @@ def write_text_atomic(target: str | Path, text: str) -> None:
     --------
     >>> import tempfile, pathlib
     >>> target = pathlib.Path(tempfile.mkdtemp()) / "angle.txt"
-    >>> write_text_atomic(target, "90\N{DEGREE SIGN}\n")
+    >>> write_text_atomic(target, "90\\N{DEGREE SIGN}\\n")
     >>> target.read_bytes()
-    b'90\xc2\xb0\n'
+    b'90\\xc2\\xb0\\n'
     """
     write_bytes_atomic(target, text.encode("utf-8"))

@@ -981,7 +981,7 @@ def json_bytes(obj: Any) -> bytes:
     Examples
     --------
     >>> json_bytes({"seed": 3, "joints": ["hip"]})
-    b'{\n  "seed": 3,\n  "joints": [\n    "hip"\n  ]\n}\n'
+    b'{\\n  "seed": 3,\\n  "joints": [\\n    "hip"\\n  ]\\n}\\n'
     """
     return (json.dumps(obj, indent=2) + "\n").encode("utf-8")
 

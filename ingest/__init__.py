@@ -123,6 +123,22 @@ def read_recording(path: str | Path, *, allow_truncated: bool = False) -> Record
     ------
     InputError
         Missing path, a directory, unreadable or malformed content.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from gonioflow.synth import synth_exercise
+    >>> from gonioflow.ingest.opensignals_txt_writer import format_opensignals_txt
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "heel.dat"   # judged by content
+    >>> _ = path.write_bytes(format_opensignals_txt(
+    ...     synth_exercise("heel_slide", seed=1, repetitions=1).recording))
+    >>> rec = read_recording(path)
+    >>> rec.format, rec.devices[0].channels[0].sensor, len(rec.sha256)
+    ('opensignals-txt', 'GONIO', 64)
+    >>> read_recording(path.with_name("missing.txt"))
+    Traceback (most recent call last):
+    ...
+    gonioflow.errors.InputError: ...missing.txt: no such file
     """
     path = Path(path)
     source = str(path)

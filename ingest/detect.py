@@ -28,6 +28,13 @@ def detect_format(head: bytes) -> str:
     str
         One of "opensignals-txt", "opensignals-h5", "edf+", "datalog-txt",
         "datalog-binary", "empty", "binary" (unrecognised bytes) or "unknown" (unrecognised text).
+
+    Examples
+    --------
+    >>> detect_format(b"\\xef\\xbb\\xbf# OpenSignals Text File Format\\n")   # a BOM is skipped
+    'opensignals-txt'
+    >>> detect_format(b""), detect_format(b"time,angle\\n0,1\\n"), detect_format(b"\\x00\\x01")
+    ('empty', 'unknown', 'binary')
     """
     if not head:
         return "empty"

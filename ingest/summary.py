@@ -32,7 +32,22 @@ SUMMARY_SCHEMA = "gonioflow.ingest.summary/1"
 
 
 def summarize(rec: Recording) -> dict[str, Any]:
-    """A JSON-ready dict describing a recording (keys in the module docstring)."""
+    """A JSON-ready dict describing a recording (keys in the module docstring).
+
+    Examples
+    --------
+    >>> import json
+    >>> import numpy as np
+    >>> from gonioflow.recording import Channel, Device, Event, Recording
+    >>> dev = Device("AA", "biosignalsplux", 1000.0, [Channel(1, "knee", "GONIO", 16)],
+    ...              np.zeros((2000, 1), dtype=np.int64), np.arange(2000))
+    >>> s = summarize(Recording([dev], "opensignals-txt", "x.txt",
+    ...                         events=[Event(1.25, "AA", "DI", row=1250)]))
+    >>> s["schema"], s["duration_s"], s["devices"][0]["channels"][0]["sampling_rate_hz"]
+    ('gonioflow.ingest.summary/1', 2.0, 1000.0)
+    >>> s["events"][0]["time_s"], s["events"][0]["source"], json.loads(json.dumps(s)) == s
+    (1.25, 'DI', True)
+    """
     return {
         "schema": SUMMARY_SCHEMA,
         "file": rec.source,

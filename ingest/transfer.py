@@ -65,6 +65,15 @@ def nominal_gonio_counts(angle_deg: np.ndarray | float, *, resolution_bits: int 
 
 
 def nominal_counts_per_deg(*, resolution_bits: int = 16) -> float:
-    """The nominal gain: counts per degree (about 198.6 at 16 bit)."""
+    """The nominal gain: counts per degree (about 198.6 at 16 bit).
+
+    Examples
+    --------
+    >>> round(nominal_counts_per_deg(resolution_bits=12), 2)   # 12-bit ADC: 16 times fewer
+    12.41
+    >>> g = nominal_counts_per_deg()
+    >>> round(float(nominal_gonio_deg(nominal_gonio_counts(0.0) + 10 * g)), 9)
+    10.0
+    """
     full = (1 << resolution_bits) - 1
     return float(full * GONIO_SENSITIVITY_PER_DEG / 2)

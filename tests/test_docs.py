@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import doctest
 import importlib
+import inspect
 import os
 import pkgutil
 import re
@@ -32,19 +33,22 @@ def test_docstring_examples(name):
     assert result.failed == 0
 
 
-def test_public_functions_have_examples_somewhere():
-    # every stage module that defines public functions shows at least one example
+KNOWN_WITHOUT_EXAMPLES: set[str] = set()  # none: every public function shows an example
+
+
+def test_every_public_function_has_its_own_example():
+    # every public function of a non-CLI, non-private module shows ">>>" in its own docstring
     missing = []
     for name in _modules():
-        module = importlib.import_module(name)
-        if module.__name__.rsplit(".", 1)[-1].startswith("cli"):  # commands: documented by --help
+        if name.rsplit(".", 1)[-1].startswith(("cli", "_")):  # commands: --help; private: internal
             continue
-        publics = [v for k, v in vars(module).items() if callable(v) and not k.startswith("_")
-                   and getattr(v, "__module__", "") == name]
-        if publics and ">>>" not in (module.__doc__ or "") + "".join(
-                (f.__doc__ or "") for f in publics):
-            missing.append(name)
-    assert missing == []
+        module = importlib.import_module(name)
+        for attr, value in vars(module).items():
+            if (inspect.isfunction(value) and not attr.startswith("_")
+                    and value.__module__ == name and ">>>" not in (value.__doc__ or "")):
+                missing.append(f"{name}.{attr}")
+    missing = sorted(set(missing) - KNOWN_WITHOUT_EXAMPLES)
+    assert not missing, "public functions without '>>>' in their docstring: " + ", ".join(missing)
 
 
 def test_readme_python_block_runs_on_the_bundled_session():

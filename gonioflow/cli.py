@@ -25,6 +25,8 @@ LAZY_COMMANDS = {
     "synth": "gonioflow.cli_synth:synth",
     "calibrate": "gonioflow.cli_calibrate:calibrate",
     "angles": "gonioflow.cli_angles:angles",
+    "fivebar": "gonioflow.cli_fivebar:fivebar",
+    "reference": "gonioflow.cli_reference:reference",
 }
 
 

@@ -1,0 +1,130 @@
+"""``gonioflow reference``: a robot joint reference that is ROM-checked and jerk-limited."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from gonioflow.errors import InputError
+
+
+@click.command("reference")
+@click.argument("angles_csv", type=click.Path(path_type=Path))
+@click.option("--posture", type=click.Choice(["supine", "sitting", "standing", "reclined"]),
+              help="Posture (backrest 180, 90, 90, 165 deg); sets the rest pose.")
+@click.option("--backrest-deg", type=float, help="Backrest angle, instead of the posture's.")
+@click.option("--limits", "limits_path", type=click.Path(path_type=Path),
+              help="Limits TOML: [limits.<joint>] velocity/acceleration/jerk, [rom.<joint>] "
+                   "min_deg/max_deg (a patient's range of motion).")
+@click.option("--rom-k-sd", type=float, default=0.0, show_default=True,
+              help="Tighten Table 4's range of motion by this many standard deviations.")
+@click.option("--on-rom-violation", "rom_policy", default="refuse", show_default=True,
+              type=click.Choice(["refuse", "warn", "clamp", "scale"]),
+              help="What to do when the angles leave the range of motion.")
+@click.option("--speed", type=float, default=1.0, show_default=True,
+              help="Play the exercise this many times faster (0.5: half speed).")
+@click.option("--start-pose", help="Rest pose for the approach and return, anatomical deg: "
+              "HIP,KNEE,ANKLE (default: the posture's neutral pose).")
+@click.option("-o", "--output", type=click.Path(path_type=Path), required=True,
+              help="REF.csv, .parquet, .mat (MATLAB/Simulink) or .json; the sidecar JSON is "
+                   "written beside it.")
+def reference(angles_csv: Path, posture: str | None, backrest_deg: float | None,
+              limits_path: Path | None, rom_k_sd: float, rom_policy: str, speed: float,
+              start_pose: str | None, output: Path) -> None:
+    """A verified, jerk-limited robot reference from an Angles CSV."""
+    import hashlib
+
+    from gonioflow.angles_csv import ANGLE_NAMES, parse_angles_csv
+    from gonioflow.atomic import write_bytes_atomic, write_text_atomic
+    from gonioflow.cli import refuse_overwriting_input
+    from gonioflow.reference_io import FORMATS, reference_bytes, sidecar_path
+    from gonioflow.trajectories.limits import parse_kinematic_limits
+    from gonioflow.trajectories.reference import ReferenceError, build_reference
+    from gonioflow.trajectories.rom import RomViolationError, parse_limits_toml, table4_limits
+
+    if output.suffix.lower() not in FORMATS:
+        raise InputError(str(output), f"unsupported output: use one of {', '.join(FORMATS)}")
+    if posture is None and backrest_deg is None:
+        raise InputError(str(angles_csv), "give --posture (or --backrest-deg)")
+    side = sidecar_path(output)
+    inputs = [angles_csv] + ([limits_path] if limits_path else [])
+    for out in (output, side):
+        refuse_overwriting_input(out, *inputs)
+    start = _start_pose(start_pose, str(angles_csv))
+    try:
+        base_rom = table4_limits(k_sd=rom_k_sd)
+    except ValueError as exc:
+        raise InputError(str(angles_csv), f"--rom-k-sd: {exc}") from None
+    limits = None
+    rom_limits = base_rom
+    if limits_path is not None:
+        text = _read_text(limits_path)
+        limits = parse_kinematic_limits(text, source=str(limits_path))
+        rom_limits = parse_limits_toml(text, source=str(limits_path), base=base_rom)
+    data = _read_bytes(angles_csv)
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(str(angles_csv), "not UTF-8 text (an Angles CSV?)") from None
+    frame = parse_angles_csv(text, source=str(angles_csv))
+    provenance = {"input": angles_csv.name, "sha256": hashlib.sha256(data).hexdigest(),
+                  "rom_k_sd": rom_k_sd, "rom_policy": rom_policy}
+    try:
+        ref = build_reference(frame["time_s"].to_numpy(), frame[ANGLE_NAMES].to_numpy(),
+                              posture=posture, backrest_deg=backrest_deg, limits=limits,
+                              rom_limits=rom_limits, rom_policy=rom_policy, speed=speed,
+                              start_pose_deg=start, provenance=provenance)
+    except RomViolationError as exc:
+        click.echo(exc.report.summary())
+        first = min(exc.report.violations, key=lambda v: v.start_s)
+        raise InputError(str(angles_csv), f"{len(exc.report.violations)} range-of-motion "
+                         f"violation(s), first: {first.joint} beyond its {first.side} limit "
+                         f"{first.limit_deg:g} deg (worst {first.worst_deg:.1f}); "
+                         "--on-rom-violation warn|clamp|scale to go on",
+                         f"t = {first.start_s:.3f} s") from None
+    except ReferenceError as exc:
+        where = f"t = {exc.time_s:.3f} s" if exc.time_s is not None else None
+        raise InputError(str(angles_csv), str(exc), where) from None
+    write_bytes_atomic(output, reference_bytes(ref, output.suffix))
+    write_text_atomic(side, json.dumps(ref.sidecar, indent=2) + "\n")
+    phases = ref.sidecar["phases_s"]
+    rom = ref.sidecar["rom"]
+    click.echo(f"{len(ref.time_s)} samples at {ref.sidecar['rate_hz']:g} Hz "
+               f"({ref.time_s[-1]:.2f} s: approach {phases['approach'][1]:.2f} s, return "
+               f"{phases['return'][1] - phases['return'][0]:.2f} s) written to {output}; "
+               f"sidecar {side}")
+    dev = ", ".join(f"{j} {d['max_deg']:.2f}" for j, d in ref.deviation.items()
+                    if isinstance(d, dict))
+    click.echo(f"deviation from the demonstration, max deg: {dev}")
+    if rom["violations"]:
+        click.echo(f"range of motion: {len(rom['violations'])} violation(s), policy {rom_policy}")
+
+
+def _start_pose(text: str | None, source: str) -> tuple[float, float, float] | None:
+    if text is None:
+        return None
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(abs(v) < 360 for v in values):
+        raise InputError(source, f"--start-pose {text!r} must be HIP,KNEE,ANKLE in degrees")
+    return values  # type: ignore[return-value]
+
+
+def _read_bytes(path: Path) -> bytes:
+    if not path.is_file():
+        raise InputError(str(path), "no such file" if not path.exists() else "is not a file")
+    try:
+        return path.read_bytes()
+    except OSError as exc:
+        raise InputError(str(path), f"cannot be read ({exc.strerror})") from None
+
+
+def _read_text(path: Path) -> str:
+    try:
+        return _read_bytes(path).decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(str(path), "not UTF-8 text") from None

@@ -1,0 +1,344 @@
+"""From demonstrated anatomical angles to a robot joint reference a robot may follow.
+
+:func:`build_reference` is the chain of ``gonioflow reference``:
+
+1. the angles must be one evenly sampled recording (a split recording is refused);
+2. ``speed`` plays the exercise faster (> 1) or slower (< 1) by scaling its time axis, before any
+   limit is applied; the angles are then resampled to the robot's rate (50 Hz);
+3. range-of-motion check in anatomical terms (:mod:`gonioflow.trajectories.rom`) with the chosen
+   policy (refuse by default, warn, clamp or scale);
+4. posture mapping to robot joints (:mod:`gonioflow.trajectories.posture`);
+5. jerk-limited following with approach and return moves
+   (:mod:`gonioflow.trajectories.jerk_limited`), from and to the rest pose: the posture's
+   neutral pose, or a given start pose;
+6. verification of the written samples: finite differences within the velocity, acceleration and
+   jerk limits, positions within the range of motion mapped to robot joints, start and end at
+   rest. A reference that fails is refused, never written.
+
+Examples
+--------
+>>> import numpy as np
+>>> t = np.arange(0, 6, 0.02)
+>>> knee = 30 - 25 * np.cos(2 * np.pi * t / 6)          # knee flexion 5..55 deg, at rest at ends
+>>> angles = np.stack([np.zeros_like(t), knee, np.zeros_like(t)], axis=1)
+>>> ref = build_reference(t, angles, posture="supine")
+>>> bool(ref.verification["ok"]), ref.q_rad.shape[1]
+(True, 3)
+>>> bool(ref.deviation["knee"]["max_deg"] < 0.1)
+True
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gonioflow import __version__
+from gonioflow.joints import JOINTS
+from gonioflow.trajectories.jerk_limited import (
+    JerkLimited,
+    LimitError,
+    jerk_limited_reference,
+    verify_limits,
+)
+from gonioflow.trajectories.limits import KinematicLimits
+from gonioflow.trajectories.posture import (
+    POSTURE_BACKREST_DEG,
+    anatomical_to_robot_deg,
+    robot_to_anatomical_deg,
+)
+from gonioflow.trajectories.rom import RomLimits, apply_rom_policy, check_rom, table4_limits
+
+RATE_HZ = 50.0
+#: Rest pose (robot joints, deg) of each posture: the Nukawa paper's postures.
+NEUTRAL_Q_DEG = {
+    "supine": (0.0, 0.0, 90.0),
+    "sitting": (0.0, -90.0, 90.0),
+    "standing": (-90.0, 0.0, 90.0),
+    "reclined": (0.0, 0.0, 90.0),
+}
+INITIAL_MARGIN_DEG = 0.2  # clamp/scale aim this far inside the limits at first
+MAX_MARGIN_ATTEMPTS = 6
+DEVIATION_REPORT_DEG = 0.5  # spans where the limits made the reference deviate more than this
+POSITION_TOL_RAD = 1e-9
+
+
+class ReferenceError(ValueError):
+    """A reference that cannot be made safe; ``time_s`` says where, when it applies."""
+
+    def __init__(self, message: str, time_s: float | None = None) -> None:
+        super().__init__(message)
+        self.time_s = time_s
+
+
+@dataclass
+class Reference:
+    """A verified robot joint reference and its sidecar (the JSON written beside it)."""
+
+    time_s: np.ndarray
+    q_rad: np.ndarray
+    dq_rad_s: np.ndarray
+    ddq_rad_s2: np.ndarray
+    sidecar: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def verification(self) -> dict:
+        """The finite-difference and position checks of the written samples."""
+        return self.sidecar["verification"]
+
+    @property
+    def deviation(self) -> dict:
+        """Per joint, how far the limited reference strays from the demonstration."""
+        return self.sidecar["deviation"]
+
+
+def build_reference(
+    time_s: np.ndarray,
+    angles_deg: np.ndarray,
+    *,
+    posture: str | None = None,
+    backrest_deg: float | None = None,
+    limits: KinematicLimits | None = None,
+    rom_limits: RomLimits | None = None,
+    rom_policy: str = "refuse",
+    speed: float = 1.0,
+    start_pose_deg: tuple[float, float, float] | None = None,
+    rate_hz: float = RATE_HZ,
+    provenance: dict | None = None,
+) -> Reference:
+    """Build and verify a jerk-limited robot reference from anatomical joint angles.
+
+    Parameters
+    ----------
+    time_s : ndarray, shape (n,)
+        Evenly spaced sample times.
+    angles_deg : ndarray, shape (n, 3)
+        Hip flexion, knee flexion, ankle dorsiflexion (clinical signs), smooth.
+    posture : str, optional
+        "supine", "sitting", "standing" or "reclined" (backrest 180, 90, 90, 165).
+    backrest_deg : float, optional
+        Backrest angle, instead of (or overriding) the posture's.
+    limits : KinematicLimits, optional
+        Velocity, acceleration and jerk limits (defaults: :mod:`~gonioflow.trajectories.limits`).
+    rom_limits : RomLimits, optional
+        Range of motion (default Table 4).
+    rom_policy : {"refuse", "warn", "clamp", "scale"}
+        What to do about range-of-motion violations.
+    speed : float
+        Play the exercise this many times faster (0.5: half speed).
+    start_pose_deg : tuple, optional
+        Anatomical rest pose (hip, knee, ankle) for the approach and return; default the
+        posture's neutral pose.
+    rate_hz : float
+        The robot's rate.
+    provenance : dict, optional
+        Where the angles came from (file, hash), copied into the sidecar.
+
+    Returns
+    -------
+    Reference
+
+    Raises
+    ------
+    ReferenceError
+        Bad parameters, an uneven time axis, a rest pose outside the range of motion, a limited
+        reference that fails verification.
+    gonioflow.trajectories.rom.RomViolationError
+        A range-of-motion violation under the "refuse" policy (it carries the report).
+
+    Examples
+    --------
+    >>> t = np.arange(0, 4, 0.02)
+    >>> ankle = 20 * np.sin(np.pi * t / 4)           # 20 deg of dorsiflexion: beyond Table 4's 12
+    >>> angles = np.stack([0 * t, 10 + 0 * t, ankle], axis=1)
+    >>> ref = build_reference(t, angles, posture="supine", rom_policy="scale")
+    >>> ref.sidecar["rom"]["violations"][0]["joint"], ref.verification["ok"]
+    ('ankle', True)
+    >>> bool(np.degrees(ref.q_rad[:, 2]).max() - 90 <= 12.0)
+    True
+    """
+    from gonioflow.filters import derivatives, resample
+
+    if posture is None and backrest_deg is None:
+        raise ReferenceError("give a posture (supine, sitting, standing, reclined) or a backrest "
+                             "angle")
+    if posture is not None and posture not in POSTURE_BACKREST_DEG:
+        raise ReferenceError(f"unknown posture {posture!r} (postures: "
+                             f"{', '.join(POSTURE_BACKREST_DEG)})")
+    backrest = float(backrest_deg if backrest_deg is not None else POSTURE_BACKREST_DEG[posture])
+    if not (np.isfinite(backrest) and 0 <= backrest <= 180):
+        raise ReferenceError(f"backrest angle {backrest:g} deg must be within 0..180")
+    if not (np.isfinite(speed) and 0.05 <= speed <= 20):
+        raise ReferenceError(f"speed {speed:g} must be within 0.05..20")
+    limits = limits or KinematicLimits()
+    rom_limits = rom_limits or table4_limits()
+    t = np.asarray(time_s, dtype=float)
+    a = np.asarray(angles_deg, dtype=float).reshape(-1, 3)
+    if t.size < 2 or t.size != a.shape[0] or not np.all(np.isfinite(a)):
+        raise ReferenceError("need two or more finite samples, one time per row")
+    steps = np.diff(t)
+    dt_in = float(np.median(steps))
+    uneven = np.flatnonzero(np.abs(steps - dt_in) > 1e-6 * max(dt_in, 1e-9) + 1e-9)
+    if dt_in <= 0 or uneven.size:
+        at = float(t[uneven[0]]) if uneven.size else float(t[0])
+        raise ReferenceError("time_s is not evenly spaced (a recording split at a gap?): a "
+                             "reference needs one continuous recording", time_s=at)
+
+    # time scaling, then the robot's rate
+    fs_in = speed / dt_in
+    if abs(fs_in - rate_hz) < 1e-9 * rate_hz:
+        t50, a50 = np.arange(a.shape[0]) / rate_hz, a
+    else:
+        t50, a50 = resample(a, fs_in_hz=fs_in, fs_out_hz=rate_hz)
+    t50 = t50 + t[0] / speed
+
+    demonstrated = a50
+    q_min, q_max = robot_position_limits_rad(rom_limits, backrest_deg=backrest)
+
+    if start_pose_deg is not None:
+        rest_deg = np.array(anatomical_to_robot_deg(*map(float, start_pose_deg),
+                                                    backrest_deg=backrest))
+    else:
+        rest_deg = np.array(NEUTRAL_Q_DEG.get(posture or "", NEUTRAL_Q_DEG["supine"]))
+    rest = np.radians(rest_deg)
+    if np.any(rest < q_min - POSITION_TOL_RAD) or np.any(rest > q_max + POSITION_TOL_RAD):
+        anat = robot_to_anatomical_deg(*rest_deg, backrest_deg=backrest)
+        raise ReferenceError(f"the rest pose (hip {anat[0]:.1f}, knee {anat[1]:.1f}, ankle "
+                             f"{anat[2]:.1f} deg) is outside the range of motion: give "
+                             "--start-pose")
+
+    dt = 1.0 / rate_hz
+    # Clamp and scale aim inside the limits by a margin, widened until following the result
+    # (whose accelerations and jerks are limited) no longer crosses them.
+    margin_deg = 0.0 if rom_policy in ("refuse", "warn") else INITIAL_MARGIN_DEG
+    for _attempt in range(MAX_MARGIN_ATTEMPTS):
+        aim = _shrunk(rom_limits, margin_deg)
+        a50, rom_report = apply_rom_policy(t50, demonstrated, aim, rom_policy)
+        q = np.radians(np.stack(anatomical_to_robot_deg(a50[:, 0], a50[:, 1], a50[:, 2],
+                                                        backrest_deg=backrest), axis=1))
+        dq, ddq, _ = derivatives(q, rate_hz, method="filtered", cutoff_hz=None)
+        try:
+            jl = jerk_limited_reference(q, dq, ddq, dt_s=dt, limits=limits, rest_rad=rest)
+        except LimitError as exc:
+            raise ReferenceError(str(exc), time_s=exc.time_s) from None
+        position = _position_check(jl, q_min, q_max)
+        if position["ok"] or rom_policy in ("refuse", "warn"):
+            break
+        margin_deg += 1.5 * position["worst_excess_deg"] + INITIAL_MARGIN_DEG
+    # the report is of the demonstration against the true limits, with what the policy did
+    done = rom_report
+    rom_report = check_rom(t50, demonstrated, rom_limits)
+    rom_report.policy, rom_report.policy_detail = done.policy, done.policy_detail
+
+    verification = verify_limits(jl.q_rad, dt_s=dt, limits=limits)
+    if rom_policy == "warn":  # the user accepted leaving the range of motion: report only
+        position["enforced"] = False
+        position["ok"] = True
+    verification["position"] = position
+    verification["at_rest_at_both_ends"] = bool(
+        np.all(jl.dq_rad_s[[0, -1]] == 0) and np.all(jl.ddq_rad_s2[[0, -1]] == 0))
+    verification["ok"] = bool(verification["ok"] and position["ok"]
+                              and verification["at_rest_at_both_ends"])
+    if not verification["ok"]:
+        first = _first_failure(verification)
+        raise ReferenceError(f"the limited reference fails its verification ({first[0]})",
+                             time_s=first[1])
+
+    deviation = _deviation(jl, q, t0_s=jl.follow_slice.start * dt)
+    sidecar = {
+        "schema": "gonioflow.reference",
+        "schema_version": 1,
+        "posture": posture,
+        "backrest_deg": backrest,
+        "rate_hz": rate_hz,
+        "dt_s": dt,
+        "speed": speed,
+        "rest_q_rad": rest.tolist(),
+        "phases_s": {"approach": [0.0, jl.approach_s],
+                     "follow": [jl.approach_s, (jl.follow_slice.stop - 1) * dt],
+                     "return": [float(jl.time_s[-1]) - jl.return_s, float(jl.time_s[-1])]},
+        "demonstration_start_s": float(t50[0]),
+        "limits": limits.to_dict() | {
+            "position_rad": {f"q{k + 1}": [float(q_min[k]), float(q_max[k])] for k in range(3)}},
+        "rom": rom_report.to_dict() | {"aim_margin_deg": margin_deg},
+        "verification": verification,
+        "deviation": deviation,
+        "provenance": (provenance or {}) | {"gonioflow_version": __version__},
+    }
+    return Reference(jl.time_s, jl.q_rad, jl.dq_rad_s, jl.ddq_rad_s2, sidecar)
+
+
+def robot_position_limits_rad(rom: RomLimits, *, backrest_deg: float
+                              ) -> tuple[np.ndarray, np.ndarray]:
+    """The range of motion as robot joint position limits (rad): (q_min, q_max).
+
+    Examples
+    --------
+    >>> from gonioflow.trajectories.rom import table4_limits
+    >>> lo, hi = robot_position_limits_rad(table4_limits(), backrest_deg=180.0)
+    >>> np.degrees(lo).round(1).tolist(), np.degrees(hi).round(1).tolist()
+    ([-22.0, -134.0, 36.0], [122.0, 1.0, 102.0])
+    """
+    lo = [rom.min_deg[j] for j in JOINTS]
+    hi = [rom.max_deg[j] for j in JOINTS]
+    a = np.array(anatomical_to_robot_deg(*lo, backrest_deg=backrest_deg))
+    b = np.array(anatomical_to_robot_deg(*hi, backrest_deg=backrest_deg))
+    return np.radians(np.minimum(a, b)), np.radians(np.maximum(a, b))
+
+
+def _shrunk(rom: RomLimits, margin_deg: float) -> RomLimits:
+    if margin_deg <= 0:
+        return rom
+    return RomLimits({j: rom.min_deg[j] + margin_deg for j in JOINTS},
+                     {j: rom.max_deg[j] - margin_deg for j in JOINTS},
+                     source=f"{rom.source}, aimed {margin_deg:.2f} deg inside")
+
+
+def _position_check(jl: JerkLimited, q_min: np.ndarray, q_max: np.ndarray) -> dict:
+    out: dict = {"ok": True, "enforced": True, "worst_excess_deg": 0.0}
+    for k in range(3):
+        excess = np.maximum(q_min[k] - jl.q_rad[:, k], jl.q_rad[:, k] - q_max[k])
+        out["worst_excess_deg"] = max(out["worst_excess_deg"],
+                                      float(np.degrees(max(excess.max(), 0.0))))
+        over = np.flatnonzero((jl.q_rad[:, k] < q_min[k] - POSITION_TOL_RAD)
+                              | (jl.q_rad[:, k] > q_max[k] + POSITION_TOL_RAD))
+        out[f"q{k + 1}"] = {"min_rad": float(jl.q_rad[:, k].min()),
+                            "max_rad": float(jl.q_rad[:, k].max()),
+                            "limits_rad": [float(q_min[k]), float(q_max[k])],
+                            "first_exceeded_s": float(over[0] * jl.dt_s) if over.size else None}
+        if over.size:
+            out["ok"] = False
+    return out
+
+
+def _first_failure(verification: dict) -> tuple[str, float | None]:
+    for k in range(1, 4):
+        for name in ("velocity_rad_s", "acceleration_rad_s2", "jerk_rad_s3"):
+            at = verification[f"q{k}"][name]["first_exceeded_s"]
+            if at is not None:
+                return f"q{k} {name.split('_')[0]} beyond its limit", at
+        at = verification["position"][f"q{k}"]["first_exceeded_s"]
+        if at is not None:
+            return f"q{k} outside the range of motion", at
+    return "not at rest at both ends", None
+
+
+def _deviation(jl: JerkLimited, q_target: np.ndarray, *, t0_s: float) -> dict:
+    """Per joint: max and RMS deviation (deg) of the followed part, and the spans beyond 0.5."""
+    got = jl.q_rad[jl.follow_slice]
+    dev = np.degrees(got - q_target[: got.shape[0]])
+    out: dict = {"threshold_deg": DEVIATION_REPORT_DEG}
+    for k, joint in enumerate(JOINTS):
+        d = np.abs(dev[:, k])
+        spans = []
+        over = d > DEVIATION_REPORT_DEG
+        if over.any():
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], over.astype(int), [0]])))
+            for s, e in zip(edges[::2], edges[1::2], strict=True):
+                spans.append({"start_s": t0_s + s * jl.dt_s, "end_s": t0_s + (e - 1) * jl.dt_s,
+                              "max_deg": float(d[s:e].max())})
+        out[joint] = {"max_deg": float(d.max()), "rms_deg": float(np.sqrt(np.mean(d ** 2))),
+                      "spans_beyond_threshold": spans}
+    return out

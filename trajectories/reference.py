@@ -4,7 +4,8 @@
 
 1. the angles must be one evenly sampled recording (a split recording is refused);
 2. ``speed`` plays the exercise faster (> 1) or slower (< 1) by scaling its time axis, before any
-   limit is applied; the angles are then resampled to the robot's rate (50 Hz);
+   limit is applied; the angles are then resampled to the robot's rate (50 Hz) and smoothed
+   (zero-phase low-pass, 6 Hz: the follower needs smooth positions and derivatives);
 3. range-of-motion check in anatomical terms (:mod:`gonioflow.trajectories.rom`) with the chosen
    policy (refuse by default, warn, clamp or scale);
 4. posture mapping to robot joints (:mod:`gonioflow.trajectories.posture`);
@@ -106,6 +107,7 @@ def build_reference(
     speed: float = 1.0,
     start_pose_deg: tuple[float, float, float] | None = None,
     rate_hz: float = RATE_HZ,
+    smooth_cutoff_hz: float | None = 6.0,
     provenance: dict | None = None,
 ) -> Reference:
     """Build and verify a jerk-limited robot reference from anatomical joint angles.
@@ -133,6 +135,12 @@ def build_reference(
         posture's neutral pose.
     rate_hz : float
         The robot's rate.
+    smooth_cutoff_hz : float or None
+        Zero-phase low-pass (5th order per pass) of the angles at the robot's rate before they
+        are followed: ruckig needs smooth positions and derivatives (tremor or noise would make
+        the jerk-limited follower wander). Angles from ``gonioflow angles`` are already filtered
+        at 6 Hz, and a second pass changes the slow exercise movements by well under 0.1 deg.
+        None skips it.
     provenance : dict, optional
         Where the angles came from (file, hash), copied into the sidecar.
 
@@ -159,7 +167,7 @@ def build_reference(
     >>> bool(np.degrees(ref.q_rad[:, 2]).max() - 90 <= 12.0)
     True
     """
-    from gonioflow.filters import derivatives, resample
+    from gonioflow.filters import FilterInputError, derivatives, lowpass, resample
 
     if posture is None and backrest_deg is None:
         raise ReferenceError("give a posture (supine, sitting, standing, reclined) or a backrest "
@@ -193,6 +201,11 @@ def build_reference(
     else:
         t50, a50 = resample(a, fs_in_hz=fs_in, fs_out_hz=rate_hz)
     t50 = t50 + t[0] / speed
+    if smooth_cutoff_hz is not None:  # ruckig follows positions and their derivatives: smooth
+        try:
+            a50 = lowpass(a50, fs_hz=rate_hz, cutoff_hz=smooth_cutoff_hz)
+        except FilterInputError as exc:
+            raise ReferenceError(f"cannot smooth the angles: {exc}") from None
 
     demonstrated = a50
     q_min, q_max = robot_position_limits_rad(rom_limits, backrest_deg=backrest)
@@ -255,6 +268,7 @@ def build_reference(
         "rate_hz": rate_hz,
         "dt_s": dt,
         "speed": speed,
+        "smooth_cutoff_hz": smooth_cutoff_hz,
         "rest_q_rad": rest.tolist(),
         "phases_s": {"approach": [0.0, jl.approach_s],
                      "follow": [jl.approach_s, (jl.follow_slice.stop - 1) * dt],
@@ -321,7 +335,8 @@ def _first_failure(verification: dict) -> tuple[str, float | None]:
                 return f"q{k} {name.split('_')[0]} beyond its limit", at
         at = verification["position"][f"q{k}"]["first_exceeded_s"]
         if at is not None:
-            return f"q{k} outside the range of motion", at
+            return (f"q{k} leaves the range of motion where the limited reference overshoots the "
+                    "demonstration: --on-rom-violation clamp or scale, or a lower --speed"), at
     return "not at rest at both ends", None
 
 

@@ -1,0 +1,127 @@
+"""`gonioflow reference` on synth angles: outputs, policies and every refusal."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gonioflow.angles_csv import format_angles_csv
+from gonioflow.cli import main
+from gonioflow.joints import ANGLE_COLUMNS, JOINTS
+from gonioflow.synth import synth_exercise
+
+
+def run(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    out = capsys.readouterr()
+    return exc.value.code, out.out, out.err
+
+
+def _angles_csv(tmp_path, slug, name=None):
+    s = synth_exercise(slug, seed=2, repetitions=1)
+    t = np.arange(0, s.truth["time_s"].iloc[-1], 0.02)
+    frame = pd.DataFrame({"time_s": t} | {
+        ANGLE_COLUMNS[j]: np.interp(t, s.truth["time_s"], s.truth[ANGLE_COLUMNS[j]])
+        for j in JOINTS})
+    path = tmp_path / (name or f"{slug}.csv")
+    path.write_text(format_angles_csv(frame))
+    return path
+
+
+def test_writes_the_reference_and_its_sidecar(tmp_path, capsys):
+    src = _angles_csv(tmp_path, "heel_slide")
+    out = tmp_path / "ref.csv"
+    code, text, err = run(["reference", str(src), "--posture", "reclined", "-o", str(out)],
+                          capsys)
+    assert code == 0, err
+    ref = pd.read_csv(out)
+    side = json.loads((tmp_path / "ref.json").read_text())
+    assert side["backrest_deg"] == 165.0 and side["verification"]["ok"] is True
+    assert side["provenance"]["input"] == "heel_slide.csv"
+    assert len(side["provenance"]["sha256"]) == 64
+    assert side["rom"]["violations"] == []
+    # independent check of the written samples: finite differences within the sidecar's limits
+    q = ref[["q1_rad", "q2_rad", "q3_rad"]].to_numpy()
+    v = np.abs(np.diff(q, axis=0)).max(axis=0) / 0.02
+    assert np.all(v <= [side["limits"][j]["velocity_rad_s"] * (1 + 1e-6) for j in JOINTS])
+    assert "deviation from the demonstration" in text
+
+
+def test_rom_violation_refused_with_the_report_and_nothing_written(tmp_path, capsys):
+    src = _angles_csv(tmp_path, "resisted_quadriceps_extension")
+    out = tmp_path / "ref.mat"
+    code, text, err = run(["reference", str(src), "--posture", "sitting", "-o", str(out)], capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert "range-of-motion violation" in err and "ankle beyond its max limit 12" in err
+    assert "VIOLATION ankle max" in text  # the report is printed
+    assert not out.exists() and not (tmp_path / "ref.json").exists()
+    code, _, err = run(["reference", str(src), "--posture", "sitting", "--on-rom-violation",
+                        "scale", "-o", str(out)], capsys)
+    assert code == 0, err
+    side = json.loads((tmp_path / "ref.json").read_text())
+    assert side["rom"]["policy"] == "scale" and side["rom"]["violations"]
+
+
+def test_patient_limits_file(tmp_path, capsys):
+    src = _angles_csv(tmp_path, "heel_slide")
+    lim = tmp_path / "patient.toml"
+    lim.write_text("[rom.knee]\nmax_deg = 90\n[limits.knee]\nvelocity_rad_s = 0.8\n")
+    out = tmp_path / "r.csv"
+    code, _, err = run(["reference", str(src), "--posture", "reclined", "--limits", str(lim),
+                        "--on-rom-violation", "clamp", "-o", str(out)], capsys)
+    assert code == 0, err
+    ref = pd.read_csv(out)
+    assert -np.degrees(ref["q2_rad"]).max() <= 90.0 + 1e-7   # knee flexion = -q2
+    assert np.abs(ref["dq2_rad_s"]).max() <= 0.8 * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("limits_text, what", [
+    ("[limits.knee]\nvelocity_rad_s = 0\n", "must be a finite number > 0"),
+    ("[limits.knee]\njerk_rad_s3 = -5\n", "must be a finite number > 0"),
+    ("[limits.elbow]\nvelocity_rad_s = 1\n", "unknown joint"),
+    ("[rom.elbow]\nmax_deg = 1\n", "elbow"),
+])
+def test_bad_limits_files_are_refused(tmp_path, capsys, limits_text, what):
+    src = _angles_csv(tmp_path, "heel_slide")
+    lim = tmp_path / "l.toml"
+    lim.write_text(limits_text)
+    out = tmp_path / "r.csv"
+    code, _, err = run(["reference", str(src), "--posture", "reclined", "--limits", str(lim),
+                        "-o", str(out)], capsys)
+    assert code == 2 and what in err and err.count("\n") == 1 and not out.exists()
+
+
+@pytest.mark.parametrize("mutate, what", [
+    (lambda t: t.replace("knee_flexion_deg", "knee_deg", 1), "missing column(s) knee_flexion_deg"),
+    (lambda t: t.replace("\n0.020000,", "\n0.000000,", 1), "time_s does not strictly increase"),
+    (None, "non-finite"),
+])
+def test_bad_angles_csv_is_refused(tmp_path, capsys, mutate, what):
+    src = _angles_csv(tmp_path, "heel_slide")
+    lines = src.read_text().splitlines()
+    if what == "non-finite":
+        parts = lines[5].split(",")
+        parts[2] = "nan"
+        lines[5] = ",".join(parts)
+        text = "\n".join(lines) + "\n"
+    else:
+        text = mutate(src.read_text())
+    src.write_text(text)
+    out = tmp_path / "r.csv"
+    code, _, err = run(["reference", str(src), "--posture", "reclined", "-o", str(out)], capsys)
+    assert code == 2 and what in err and not out.exists(), err
+
+
+def test_bad_options_are_refused(tmp_path, capsys):
+    src = _angles_csv(tmp_path, "heel_slide")
+    for extra, what in [([], "give --posture"), (["--posture", "supine", "--speed", "0"], "speed"),
+                        (["--posture", "supine", "--start-pose", "1,2"], "--start-pose"),
+                        (["--posture", "supine", "--rom-k-sd", "-1"], "--rom-k-sd")]:
+        code, _, err = run(["reference", str(src), *extra, "-o", str(tmp_path / "r.csv")], capsys)
+        assert code == 2 and what in err, (extra, err)
+    code, _, err = run(["reference", str(src), "--posture", "supine", "-o", str(src)], capsys)
+    assert code == 2 and "refusing to overwrite" in err

@@ -1,0 +1,153 @@
+"""build_reference end to end: synth exercises, ROM policies, speed, rest poses, refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gonioflow.joints import ANGLE_COLUMNS, JOINTS
+from gonioflow.synth import EXERCISES, synth_exercise
+from gonioflow.trajectories.limits import KinematicLimits
+from gonioflow.trajectories.posture import anatomical_to_robot_deg
+from gonioflow.trajectories.reference import ReferenceError, build_reference
+from gonioflow.trajectories.rom import RomLimits, RomViolationError
+
+DT = 0.02
+
+
+def _angles_50hz(ex, seed=0):
+    """The synth truth at 50 Hz (already smooth): an independent, known demonstration."""
+    s = synth_exercise(ex, seed=seed, repetitions=1)
+    t = np.arange(0, s.truth["time_s"].iloc[-1], DT)
+    a = np.stack([np.interp(t, s.truth["time_s"], s.truth[ANGLE_COLUMNS[j]]) for j in JOINTS], 1)
+    return t, a
+
+
+def _fd_within(q, lim):
+    v = np.abs(np.diff(q, axis=0)) / DT
+    a = np.abs(np.diff(q, 2, axis=0)) / DT ** 2
+    j = np.abs(np.diff(q, 3, axis=0)) / DT ** 3
+    tol = 1 + 1e-6
+    return (np.all(v <= lim.velocity_rad_s * tol) and np.all(a <= lim.acceleration_rad_s2 * tol)
+            and np.all(j <= lim.jerk_rad_s3 * tol))
+
+
+@pytest.mark.parametrize("ex", [e for e in EXERCISES if e.number not in (4, 5)],
+                         ids=lambda e: e.slug)
+def test_exercises_inside_the_rom_follow_the_demonstration(ex):
+    t, a = _angles_50hz(ex)
+    ref = build_reference(t, a, posture=ex.posture)
+    assert ref.verification["ok"] and _fd_within(ref.q_rad, KinematicLimits())
+    # the followed part is the demonstration mapped to robot joints (an independent mapping)
+    q_expected = np.radians(np.stack(anatomical_to_robot_deg(a[:, 0], a[:, 1], a[:, 2],
+                                                             backrest_deg=ex.backrest_deg), 1))
+    got = ref.q_rad[slice(*_follow_rows(ref))]
+    assert np.degrees(np.abs(got - q_expected[: got.shape[0]])).max() < 0.5
+    # starts and ends at rest at the posture's neutral pose
+    assert np.all(ref.dq_rad_s[[0, -1]] == 0) and np.all(ref.ddq_rad_s2[[0, -1]] == 0)
+    np.testing.assert_allclose(ref.q_rad[0], ref.q_rad[-1])
+
+
+def _follow_rows(ref):
+    start, stop = ref.sidecar["phases_s"]["follow"]
+    return int(round(start / DT)), int(round(stop / DT)) + 1
+
+
+def test_table6_ankle_beyond_rom_is_refused_by_default_and_scaled_on_request():
+    ex = EXERCISES[3]  # resisted quadriceps extension: ankle to 40 deg of dorsiflexion
+    t, a = _angles_50hz(ex)
+    with pytest.raises(RomViolationError) as exc:
+        build_reference(t, a, posture="sitting")
+    v = exc.value.report.violations
+    assert {x.joint for x in v} == {"ankle"} and max(x.worst_deg for x in v) > 39
+    ref = build_reference(t, a, posture="sitting", rom_policy="scale")
+    ankle_deg = np.degrees(ref.q_rad[:, 2]) - 90
+    assert ankle_deg.max() <= 12.0 and ref.verification["position"]["ok"]
+    assert ref.sidecar["rom"]["policy"] == "scale" and ref.sidecar["rom"]["violations"]
+
+
+@pytest.mark.parametrize("policy", ["clamp", "scale"])
+def test_policies_keep_a_tight_patient_limit(policy):
+    # a patient whose hip may flex 30 deg, against a straight leg raise to 50 deg
+    ex = EXERCISES[0]
+    t, a = _angles_50hz(ex)
+    rom = RomLimits({"hip": -22, "knee": -1, "ankle": -54}, {"hip": 30, "knee": 134,
+                    "ankle": 12}, source="patient")
+    ref = build_reference(t, a, posture="supine", rom_limits=rom, rom_policy=policy)
+    hip = np.degrees(ref.q_rad[:, 0])  # supine: hip flexion = q1
+    assert hip.max() <= 30.0 + 1e-7 and _fd_within(ref.q_rad, KinematicLimits())
+    assert hip.max() > 25.0  # it still goes most of the way
+
+
+def test_scale_cannot_help_a_start_beyond_the_limit():
+    ex = EXERCISES[5]  # the heel slide starts with the knee flexed beyond 40 deg
+    t, a = _angles_50hz(ex)
+    rom = RomLimits({"hip": -22, "knee": -1, "ankle": -54}, {"hip": 122, "knee": 40,
+                    "ankle": 12}, source="patient")
+    with pytest.raises(RomViolationError, match="start"):
+        build_reference(t, a, posture="reclined", rom_limits=rom, rom_policy="scale")
+
+
+def test_warn_keeps_the_violation_and_says_so():
+    ex = EXERCISES[3]
+    t, a = _angles_50hz(ex)
+    ref = build_reference(t, a, posture="sitting", rom_policy="warn")
+    assert np.degrees(ref.q_rad[:, 2]).max() - 90 > 35
+    assert ref.verification["position"]["enforced"] is False
+    assert ref.sidecar["rom"]["violations"]
+
+
+def test_speed_scales_time_before_the_limits():
+    ex = EXERCISES[0]
+    t, a = _angles_50hz(ex)
+    slow = build_reference(t, a, posture="supine", speed=0.5)
+    normal = build_reference(t, a, posture="supine")
+    f_slow = np.diff(slow.sidecar["phases_s"]["follow"])[0]
+    f_normal = np.diff(normal.sidecar["phases_s"]["follow"])[0]
+    assert f_slow == pytest.approx(2 * f_normal, abs=2 * DT)
+    rows = slice(*_follow_rows(normal))
+    peak = np.abs(normal.dq_rad_s[rows]).max()
+    assert np.abs(slow.dq_rad_s[slice(*_follow_rows(slow))]).max() == pytest.approx(peak / 2,
+                                                                                   rel=0.05)
+    # three times faster the limits bite: following overshoots the straight knee past its limit,
+    # which is refused; clamping aims inside and is verified
+    with pytest.raises(ReferenceError, match="q2 leaves the range of motion"):
+        build_reference(t, a, posture="supine", speed=3.0)
+    fast = build_reference(t, a, posture="supine", speed=3.0, rom_policy="clamp")
+    assert fast.verification["ok"] and _fd_within(fast.q_rad, KinematicLimits())
+
+
+def test_tight_limits_bite_and_the_deviation_is_reported():
+    ex = EXERCISES[1]
+    t, a = _angles_50hz(ex)
+    lim = KinematicLimits(np.full(3, 0.5), np.full(3, 1.0), np.full(3, 5.0))
+    ref = build_reference(t, a, posture="supine", limits=lim)
+    assert _fd_within(ref.q_rad, lim)
+    hip = ref.deviation["hip"]
+    assert hip["max_deg"] > 1.0 and hip["spans_beyond_threshold"]
+
+
+def test_start_pose_and_refusals():
+    t, a = _angles_50hz(EXERCISES[0])
+    ref = build_reference(t, a, posture="supine", start_pose_deg=(10.0, 5.0, 0.0))
+    np.testing.assert_allclose(np.degrees(ref.q_rad[0]), [10.0, -5.0, 90.0], atol=1e-9)
+    with pytest.raises(ReferenceError, match="rest pose .* outside the range of motion"):
+        build_reference(t, a, posture="supine", start_pose_deg=(130.0, 0.0, 0.0))
+    with pytest.raises(ReferenceError, match="not evenly spaced") as exc:
+        tt = t.copy()
+        tt[100:] += 0.5
+        build_reference(tt, a, posture="supine")
+    assert exc.value.time_s == pytest.approx(tt[99])
+    with pytest.raises(ReferenceError, match="unknown posture"):
+        build_reference(t, a, posture="prone")
+    with pytest.raises(ReferenceError, match="speed"):
+        build_reference(t, a, posture="supine", speed=0.0)
+
+
+def test_other_input_rates_are_resampled_to_50_hz():
+    t, a = _angles_50hz(EXERCISES[2])
+    t100 = np.arange(0, t[-1], 0.01)
+    a100 = np.stack([np.interp(t100, t, a[:, k]) for k in range(3)], 1)
+    ref = build_reference(t100, a100, posture="sitting")
+    assert ref.sidecar["rate_hz"] == 50.0 and ref.verification["ok"]
+    assert np.allclose(np.diff(ref.time_s), DT)

@@ -102,39 +102,89 @@ class Calibration:
 
     @classmethod
     def from_dict(cls, data: Any, *, source: str) -> Calibration:
-        """Read the JSON form back, checking what the angles depend on.
+        """Read the JSON form back, checking everything the angles depend on.
 
         Raises
         ------
         InputError
-            Not a gonioflow calibration, another schema version, a joint without a finite
-            non-zero gain and a finite offset, or no device/channel layout.
+            Not a gonioflow calibration, another schema version, a malformed device or channel
+            layout, a missing joint, a joint whose channel (label and number) is not in the
+            layout, a gain that is not a finite number within 0.5-2 times PLUX's nominal GONIO
+            gain for the channel's resolution (in magnitude), an offset that is not finite.
+
+        Examples
+        --------
+        >>> Calibration.from_dict({"schema": SCHEMA, "schema_version": 2}, source="c.json")
+        Traceback (most recent call last):
+        ...
+        gonioflow.errors.InputError: c.json: calibration schema version 2 is not supported \
+(this gonioflow reads 1)
         """
+        from gonioflow.ingest.transfer import nominal_counts_per_deg
+
+        def refuse(what: str) -> InputError:
+            return InputError(source, what)
+
+        def number(value: Any, what: str) -> float:
+            if isinstance(value, bool) or not isinstance(value, int | float) \
+                    or not np.isfinite(value):
+                raise refuse(f"{what} must be a finite number, got {value!r}")
+            return float(value)
+
         if not isinstance(data, dict) or data.get("schema") != SCHEMA:
-            raise InputError(source, "not a gonioflow calibration (schema key missing)")
-        if data.get("schema_version") != SCHEMA_VERSION:
-            raise InputError(source, f"calibration schema version {data.get('schema_version')!r}"
-                             f" is not supported (this gonioflow reads {SCHEMA_VERSION})")
+            raise refuse("not a gonioflow calibration (schema key missing)")
+        version = data.get("schema_version")
+        if isinstance(version, bool) or version != SCHEMA_VERSION or not isinstance(version, int):
+            raise refuse(f"calibration schema version {version!r} is not supported (this "
+                         f"gonioflow reads {SCHEMA_VERSION})")
         rec = data.get("recording")
-        if not isinstance(rec, dict) or "device" not in rec or "channels" not in rec:
-            raise InputError(source, "calibration does not say which device and channels it is for")
+        device = rec.get("device") if isinstance(rec, dict) else None
+        channels = rec.get("channels") if isinstance(rec, dict) else None
+        if not isinstance(device, dict) or not isinstance(device.get("name"), str):
+            raise refuse("calibration does not say which device it is for")
+        number(device.get("sampling_rate_hz"), "recording.device.sampling_rate_hz")
+        if not isinstance(channels, list) or not channels or not all(
+                isinstance(c, dict) and isinstance(c.get("label"), str)
+                and isinstance(c.get("number"), int) and not isinstance(c.get("number"), bool)
+                for c in channels):
+            raise refuse("calibration's recording.channels must list each channel's number and "
+                         "label")
+        layout = {c["label"]: c for c in channels}
+        joints_in = data.get("joints")
+        if not isinstance(joints_in, dict):
+            raise refuse("calibration's joints must map hip, knee and ankle to their lines")
+        unknown = set(joints_in) - set(JOINTS)
+        missing = [j for j in JOINTS if j not in joints_in]
+        if unknown or missing:
+            raise refuse(f"calibration joints must be exactly {', '.join(JOINTS)} "
+                         f"(unknown: {sorted(unknown)}, missing: {missing})")
         joints = {}
-        for joint, j in (data.get("joints") or {}).items():
-            if joint not in JOINTS or not isinstance(j, dict):
-                raise InputError(source, f"unknown joint {joint!r} in calibration")
+        for joint in JOINTS:
+            j = joints_in[joint]
+            if not isinstance(j, dict):
+                raise refuse(f"joint {joint}: not a table")
+            label, chan_no = j.get("channel"), j.get("channel_number")
+            if not isinstance(label, str) or label not in layout:
+                raise refuse(f"joint {joint}: channel {label!r} is not in the calibration's "
+                             "channel layout")
+            if chan_no != layout[label]["number"] or isinstance(chan_no, bool):
+                raise refuse(f"joint {joint}: channel number {chan_no!r} does not match channel "
+                             f"{label} (number {layout[label]['number']})")
+            gain = number(j.get("gain_counts_per_deg"), f"joint {joint}: gain_counts_per_deg")
+            offset = number(j.get("offset_counts"), f"joint {joint}: offset_counts")
+            bits = layout[label].get("resolution_bits") or 16
+            ratio = abs(gain) / nominal_counts_per_deg(resolution_bits=int(bits))
+            if not 0.5 <= ratio <= 2.0:
+                raise refuse(f"joint {joint}: gain {gain:g} counts/deg is {100 * ratio:.3g} % of "
+                             "the nominal GONIO gain (accepted: 50-200 %)")
             try:
-                gain = float(j["gain_counts_per_deg"])
-                offset = float(j["offset_counts"])
                 points = tuple(CalibrationPoint(**p) for p in j.get("points", []))
-                jc = JointCalibration(joint, str(j["channel"]), int(j["channel_number"]), gain,
-                                      offset, points, dict(j.get("quality", {})))
-            except (KeyError, TypeError, ValueError) as exc:
-                raise InputError(source, f"joint {joint}: malformed entry ({exc})") from None
-            if not (np.isfinite(gain) and np.isfinite(offset)) or gain == 0:
-                raise InputError(source, f"joint {joint}: gain and offset must be finite, "
-                                 "gain non-zero")
-            joints[joint] = jc
-        if not joints:
-            raise InputError(source, "calibration has no joints")
-        return cls(joints, rec, dict(data.get("settings", {})),
-                   tuple(data.get("warnings", [])))
+            except TypeError as exc:
+                raise refuse(f"joint {joint}: malformed points ({exc})") from None
+            quality = j.get("quality", {})
+            joints[joint] = JointCalibration(joint, label, chan_no, gain, offset, points,
+                                             dict(quality) if isinstance(quality, dict) else {})
+        settings = data.get("settings", {})
+        warnings = data.get("warnings", [])
+        return cls(joints, rec, dict(settings) if isinstance(settings, dict) else {},
+                   tuple(str(w) for w in warnings) if isinstance(warnings, list) else ())

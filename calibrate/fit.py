@@ -28,7 +28,7 @@ import numpy as np
 from gonioflow import __version__
 from gonioflow.calibrate.calibration import Calibration, CalibrationPoint, JointCalibration
 from gonioflow.calibrate.holds import DEFAULT_MAX_MOTION_DEG, DEFAULT_WINDOW_S, Hold, hold_at
-from gonioflow.calibrate.montage import MontageError, detect_montage
+from gonioflow.calibrate.montage import MIN_CHANGE_DEG, MontageError, detect_montage
 from gonioflow.calibrate.protocol import Protocol
 from gonioflow.errors import InputError
 from gonioflow.ingest.transfer import nominal_counts_per_deg
@@ -36,6 +36,9 @@ from gonioflow.joints import JOINTS
 from gonioflow.recording import Device, Recording
 
 GAIN_WARN_FRACTION = 0.25
+#: beyond these ratios to the nominal gain the calibration is refused, not just warned about:
+#: a factor of two is no sensor tolerance, it is a wrong channel or a wrong angle
+GAIN_REFUSE_RATIO = (0.5, 2.0)
 
 
 def calibration_device(rec: Recording) -> Device:
@@ -177,8 +180,8 @@ def calibrate_recording(
     window_s : float
         Window centred on each event over which the held value is taken.
     max_motion_deg : float
-        An event whose joint moved more than this (nominal degrees, peak-to-peak of the
-        smoothed signal over the window) is refused.
+        An event whose joint moved more than this (nominal degrees, spread of the window's
+        50 ms block medians) is refused.
     gain_warn_fraction : float
         Warn when a gain differs from the nominal GONIO gain by more than this fraction.
 
@@ -190,7 +193,9 @@ def calibrate_recording(
     ------
     InputError
         Events that do not match the protocol, a moving joint at an event, an ambiguous or unknown
-        montage, a joint with fewer than two points, two points with the same angle or raw value.
+        montage, two joints on one channel, a joint's channel that did not move between its
+        points, a joint with fewer than two points, two points with the same angle or raw value,
+        a gain below half or above twice PLUX's nominal GONIO gain.
 
     Examples
     --------
@@ -202,6 +207,10 @@ def calibrate_recording(
     >>> {joint: jc.channel for joint, jc in cal.joints.items()}, cal.warnings
     ({'hip': 'hip_fe', 'knee': 'knee_fe', 'ankle': 'ankle_fe'}, ())
     """
+    for name, value in (("window_s", window_s), ("max_motion_deg", max_motion_deg),
+                        ("gain_warn_fraction", gain_warn_fraction)):
+        if not (isinstance(value, int | float) and np.isfinite(value) and value > 0):
+            raise InputError(rec.source, f"{name} must be a finite number > 0, got {value!r}")
     dev = calibration_device(rec)
     holds = event_holds(rec, protocol, window_s=window_s)
     labels = [ch.label for ch in dev.channels]
@@ -231,6 +240,21 @@ def calibrate_recording(
         if label not in labels:
             raise InputError(rec.source, f"montage channel {label!r} for {joint} is not in the "
                              f"recording (channels: {', '.join(labels)})")
+    shared = sorted({label for label in montage.values()
+                     if list(montage.values()).count(label) > 1})
+    if shared:
+        raise InputError(rec.source, f"[montage] puts several joints on channel "
+                         f"{', '.join(shared)}: each joint needs its own sensor")
+    for joint in JOINTS:  # the joint's channel must have moved between its points
+        col = labels.index(montage[joint])
+        raw = np.array([holds[k].raw_counts[col] for k in by_joint[joint]])
+        change_deg = float(np.ptp(raw) / gains[col])
+        angles = [protocol.events[k].angle_deg for k in by_joint[joint]]
+        if change_deg < MIN_CHANGE_DEG and np.ptp(angles) >= MIN_CHANGE_DEG:
+            raise InputError(rec.source, f"{joint}: channel {montage[joint]} changed by only "
+                             f"{change_deg:.1f} deg (nominal) between the {joint}'s points, "
+                             f"which are {np.ptp(angles):g} deg apart: is it the {joint}'s "
+                             "channel?")
 
     joints = {}
     warnings: list[str] = []
@@ -307,6 +331,11 @@ def _fit_joint(source: str, joint: str, dev: Device, col: int, idx: list[int], h
         for k, a, r, e in zip(idx, angles, raw, residual_deg, strict=True)
     )
     ratio = abs(gain) / nominal
+    if not GAIN_REFUSE_RATIO[0] <= ratio <= GAIN_REFUSE_RATIO[1]:
+        raise InputError(source, f"{joint}: gain {abs(gain):.2f} counts/deg is {100 * ratio:.0f} "
+                         f"% of PLUX's nominal {nominal:.1f} (accepted: "
+                         f"{100 * GAIN_REFUSE_RATIO[0]:.0f}-{100 * GAIN_REFUSE_RATIO[1]:.0f} %): a "
+                         "wrong channel or a wrong angle typed", f"events {numbers}")
     warnings = []
     if abs(ratio - 1) > warn_fraction:
         warnings.append(

@@ -121,6 +121,9 @@ def parse_protocol(text: str, *, source: str) -> Protocol:
         if joint not in JOINTS:
             raise InputError(source, f"joint {joint!r} is not one of {', '.join(JOINTS)}", where)
         angle = _number(ev.get("angle_deg"), "angle_deg", source, where)
+        if abs(angle) > 180:
+            raise InputError(source, f"angle_deg {angle:g} is not a joint angle (-180..180)",
+                             where)
         time_s = ev.get("time_s")
         if time_s is not None:
             time_s = _number(time_s, "time_s", source, where)

@@ -314,7 +314,7 @@ def _run(sos: np.ndarray, rows: np.ndarray, zi: np.ndarray) -> tuple[np.ndarray,
 
 def causal_lowpass(
     x: np.ndarray, *, fs_hz: float, cutoff_hz: float = 6.0, order: int = 5, axis: int = 0,
-    initial_value: InitialValue = None,
+    initial_value: InitialValue = "first",
 ) -> np.ndarray:
     """One forward pass of the Butterworth low-pass (causal: each output uses past input only).
 
@@ -331,12 +331,12 @@ def causal_lowpass(
     axis : int
         The time axis.
     initial_value : None, "first", float or array of one value per channel
-        The filter's starting state. None (default, scipy's ``sosfilt`` default): zero state, as
-        if the input had been 0 forever: **a signal with an offset then starts from 0 and rises
-        to the offset with the step response (about 13 % overshoot for order 5)**. For angles
-        (which sit tens of degrees from 0) that transient is wrong; pass ``"first"`` (steady
-        state at the first sample, ``sosfilt_zi(sos) * x[0]``: a constant input gives a constant
-        output from the first sample on) or the resting value per channel.
+        The filter's starting state. ``"first"`` (default): steady state at the first sample,
+        ``sosfilt_zi(sos) * x[0]``: a constant input gives a constant output from the first
+        sample on. None (scipy's ``sosfilt`` default): zero state, as if the input had been 0
+        forever: **a signal with an offset then starts from 0 and rises to the offset with the
+        step response (about 13 % overshoot for order 5)**, which is wrong for angles that sit
+        tens of degrees from 0. Or the resting value per channel.
 
     Returns
     -------
@@ -353,7 +353,7 @@ def causal_lowpass(
     >>> x = np.full(5, 40.0)
     >>> causal_lowpass(x, fs_hz=1000, initial_value="first").round(9).tolist()
     [40.0, 40.0, 40.0, 40.0, 40.0]
-    >>> bool(causal_lowpass(x, fs_hz=1000)[-1] < 1.0)     # zero state: starts near 0
+    >>> bool(causal_lowpass(x, fs_hz=1000, initial_value=None)[-1] < 1.0)  # zero state
     True
     """
     fs_hz = _validate.positive_rate(fs_hz, "fs_hz")
@@ -399,7 +399,7 @@ class StreamingLowpass:
 
     def __init__(
         self, *, fs_hz: float, cutoff_hz: float = 6.0, order: int = 5, n_channels: int = 1,
-        initial_value: InitialValue = None,
+        initial_value: InitialValue = "first",
     ) -> None:
         self.fs_hz = _validate.positive_rate(fs_hz, "fs_hz")
         self.sos = _causal_sos(self.fs_hz, cutoff_hz, order)

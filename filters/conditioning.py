@@ -64,12 +64,15 @@ class Conditioned:
         Times of those rows.
     report : dict
         Settings, gaps filled, split points.
+    segments : list of (start time_s, ndarray)
+        The calibrated, gap-filled segments at the recording's rate, before filtering.
     """
 
     frame: pd.DataFrame
     calibrated_deg: np.ndarray
     time_s: np.ndarray
     report: dict[str, Any] = field(default_factory=dict)
+    segments: list[tuple[float, np.ndarray]] = field(default_factory=list)
 
 
 def angles_frame(
@@ -136,6 +139,12 @@ def angles_frame(
     import pandas as pd
 
     fs_hz = rec.devices[0].sampling_rate_hz if rec.devices else 0.0
+    for name, value in (("cutoff_hz", cutoff_hz), ("rate_hz", rate_hz), ("max_gap_s", max_gap_s)):
+        if isinstance(value, bool) or not np.isfinite(value) or value < 0:
+            raise InputError(rec.source, f"{name} must be a finite number >= 0, got {value!r}")
+    if not 0 < rate_hz <= fs_hz:
+        raise InputError(rec.source, f"output rate {rate_hz:g} Hz must be above 0 and at most the "
+                         f"recording's {fs_hz:g} Hz (no upsampling)")
     if not 0 < cutoff_hz < rate_hz / 2:
         raise InputError(rec.source, f"cutoff {cutoff_hz:g} Hz must be above 0 and below the "
                          f"output's Nyquist frequency ({rate_hz / 2:g} Hz at {rate_hz:g} Hz)")
@@ -150,7 +159,9 @@ def angles_frame(
     except FilterInputError as exc:
         raise InputError(rec.source, str(exc)) from None
     pieces = []
+    segments = []
     for seg in filled.segments:
+        segments.append((seg.start_index / fs_hz, seg.x))
         t0 = seg.start_index / fs_hz
         try:
             smooth = lowpass(seg.x, fs_hz=fs_hz, cutoff_hz=cutoff_hz, order=order,
@@ -181,8 +192,24 @@ def angles_frame(
         "rate_hz": rate_hz,
         "filter": {"type": "butterworth low-pass, zero-phase (forward-backward)",
                    "order": order, "cutoff_hz": cutoff_hz, "winter_correction": winter_correction},
-        "gaps_filled": [vars(g) for g in filled.filled],
+        "gaps_filled": [vars(g) | {} for g in filled.filled],
         "split_at_s": list(filled.split_at_s),
         "derivatives": method if with_derivatives else None,
     }
-    return Conditioned(frame, calibrated, time_s, report)
+    return Conditioned(frame, calibrated, time_s, report, segments)
+
+
+def angles_dataframe(rec: Recording, cal: Calibration, **options: Any) -> pd.DataFrame:
+    """The Angles table of a recording and its calibration: ``angles_frame(...).frame``.
+
+    Examples
+    --------
+    >>> from gonioflow.synth import synth_calibration, synth_exercise
+    >>> from gonioflow.calibrate import calibrate_recording, parse_protocol
+    >>> c = synth_calibration(seed=3)
+    >>> cal = calibrate_recording(c.recording, parse_protocol(c.protocol_toml, source="p"))
+    >>> df = angles_dataframe(synth_exercise("heel_slide", seed=3, repetitions=1).recording, cal)
+    >>> df.columns[0], len(df) > 100
+    ('time_s', True)
+    """
+    return angles_frame(rec, cal, **options).frame

@@ -55,8 +55,17 @@ def angles(file: Path, cal_path: Path, output: Path | None, cutoff_hz: float, or
         raise InputError(str(output), "the Angles output must be a .csv file")
     if plot_path is not None and plot_path.suffix.lower() != ".png":
         raise InputError(str(plot_path), "the plot must be a .png file")
-    if rate_hz <= 0 or order < 1 or max_gap_ms < 0:
-        raise InputError(str(file), "--rate-hz must be > 0, --order >= 1, --max-gap-ms >= 0")
+    import math
+
+    if not (math.isfinite(rate_hz) and rate_hz > 0) or order < 1 or not (
+            math.isfinite(max_gap_ms) and max_gap_ms >= 0) or not math.isfinite(cutoff_hz):
+        raise InputError(str(file), "--rate-hz must be a finite number > 0, --order >= 1, "
+                         "--max-gap-ms a finite number >= 0, --cutoff-hz finite")
+    if output is not None and plot_path is not None and output.resolve() == plot_path.resolve():
+        raise InputError(str(output), "-o and --plot name the same file")
+    for out in (output, plot_path):
+        if out is not None and out.is_dir():
+            raise InputError(str(out), "is a directory; give a file name")
     from gonioflow.cli import refuse_overwriting_input
 
     for out in (output, plot_path):
@@ -69,19 +78,25 @@ def angles(file: Path, cal_path: Path, output: Path | None, cutoff_hz: float, or
                           max_gap_s=max_gap_ms / 1000.0, split_gaps=split_gaps,
                           winter_correction=winter_correction, cal_source=str(cal_path))
     if suggest_cutoff:
-        _print_suggestions(rec, result)
+        _print_suggestions(rec, result, order=order, winter_correction=winter_correction)
+    png = None
+    if plot_path is not None:  # everything is computed before anything is written
+        from gonioflow.plot_angles import conditioning_png
+
+        png = conditioning_png(rec, cal, result)
     if output is not None:
         write_text_atomic(output, format_angles_csv(result.frame))
         filled = result.report["gaps_filled"]
+        where = ", ".join(f"{1000 * g['duration_s']:.0f} ms at t = {g['time_s']:.3f} s"
+                          for g in filled[:5]) + (" ..." if len(filled) > 5 else "")
         click.echo(f"{len(result.frame)} rows at {rate_hz:g} Hz written to {output}"
-                   + (f"; {len(filled)} gap(s) filled" if filled else "")
+                   + (f"; {len(filled)} gap(s) filled: {where}" if filled else "")
                    + (f"; split at {result.report['split_at_s']}" if split_gaps
                       and result.report["split_at_s"] else ""))
-    if plot_path is not None:
+    if png is not None:
         from gonioflow.atomic import write_bytes_atomic
-        from gonioflow.plot_angles import conditioning_png
 
-        write_bytes_atomic(plot_path, conditioning_png(rec, cal, result))
+        write_bytes_atomic(plot_path, png)
         click.echo(f"plot written to {plot_path}")
 
 
@@ -94,15 +109,18 @@ def _read_json(path: Path) -> object:
         raise InputError(str(path), f"not readable JSON ({exc})") from None
 
 
-def _print_suggestions(rec, result) -> None:
+def _print_suggestions(rec, result, *, order: int, winter_correction: bool) -> None:
+    """Winter's residual analysis of each joint, on the longest gap-filled segment."""
     from gonioflow.angles_csv import ANGLE_NAMES
     from gonioflow.filters.errors import FilterInputError
     from gonioflow.filters.residual import residual_analysis
 
     fs_hz = rec.devices[0].sampling_rate_hz
+    _, x = max(result.segments, key=lambda seg: seg[1].shape[0])
     for k, name in enumerate(ANGLE_NAMES):
         try:
-            ra = residual_analysis(result.calibrated_deg[:, k], fs_hz=fs_hz)
+            ra = residual_analysis(x[:, k], fs_hz=fs_hz, order=order,
+                                   winter_correction=winter_correction)
         except FilterInputError as exc:
             click.echo(f"{name}: no suggestion ({exc})")
             continue

@@ -35,14 +35,24 @@ DEFAULT_END_DEG = {"hip": 90.0, "knee": 90.0, "ankle": -30.0}
 def calibrate(file: Path, protocol_path: Path | None, output: Path, save_protocol: Path | None,
               window_s: float, max_motion_deg: float) -> None:
     """Two-point calibration of hip, knee and ankle from FILE's push-button events."""
+    import math
+
     from gonioflow.atomic import write_text_atomic
     from gonioflow.calibrate import calibrate_recording, format_protocol, parse_protocol
     from gonioflow.ingest import read_recording
 
-    if window_s <= 0 or max_motion_deg <= 0:
-        raise InputError(str(file), "--window-s and --max-motion-deg must be > 0")
+    if not all(math.isfinite(v) and v > 0 for v in (window_s, max_motion_deg)):
+        raise InputError(str(file), "--window-s and --max-motion-deg must be finite numbers > 0")
     if output.suffix.lower() != ".json":
         raise InputError(str(output), "the calibration output must be a .json file")
+    if save_protocol is not None:
+        if save_protocol.suffix.lower() != ".toml":
+            raise InputError(str(save_protocol), "--save-protocol must be a .toml file")
+        if save_protocol.resolve() == output.resolve():
+            raise InputError(str(save_protocol), "--save-protocol and -o name the same file")
+    for out in (output, save_protocol):
+        if out is not None and out.is_dir():
+            raise InputError(str(out), "is a directory; give a file name")
     from gonioflow.cli import refuse_overwriting_input
 
     inputs = [file] + ([protocol_path] if protocol_path else [])

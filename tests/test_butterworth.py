@@ -220,10 +220,11 @@ def test_refuses_non_numeric():
 
 def test_zero_state_starts_from_zero_first_starts_in_steady_state():
     x = np.full(300, 40.0)
-    zero = causal_lowpass(x, fs_hz=1000)
+    zero = causal_lowpass(x, fs_hz=1000, initial_value=None)
     assert abs(zero[0]) < 1e-3 and zero.max() > 44.0       # rises from 0 and overshoots
     first = causal_lowpass(x, fs_hz=1000, initial_value="first")
     np.testing.assert_allclose(first, 40.0, rtol=1e-12)
+    np.testing.assert_array_equal(causal_lowpass(x, fs_hz=1000), first)  # the default
     given_value = causal_lowpass(x, fs_hz=1000, initial_value=40.0)
     np.testing.assert_array_equal(given_value, first)
 
@@ -232,7 +233,8 @@ def test_causal_zero_state_equals_plain_sosfilt():
     rng = np.random.default_rng(5)
     x = rng.normal(size=(3000, 2))
     sos = lowpass_sos(fs_hz=1000, zero_phase=False)
-    np.testing.assert_allclose(causal_lowpass(x, fs_hz=1000), sps.sosfilt(sos, x, axis=0),
+    np.testing.assert_allclose(causal_lowpass(x, fs_hz=1000, initial_value=None),
+                               sps.sosfilt(sos, x, axis=0),
                                rtol=1e-12, atol=1e-15)
 
 

@@ -47,13 +47,16 @@ def test_angles_csv_plot_and_suggestions(session, tmp_path, capsys):
     expected = np.interp(mid["time_s"], truth["time_s"], truth["knee_flexion_deg"])
     assert np.max(np.abs(mid["knee_flexion_deg"] - expected)) < 1.5
     assert png.read_bytes()[:4] == b"\x89PNG"
-    assert "suggests a cutoff of" in text and "2 gap(s) filled" in text
+    assert "suggests a cutoff of" in text and "2 gap(s) filled: " in text and " ms at t = " in text
 
 
 @pytest.mark.parametrize("extra, what", [
     (["--cutoff-hz", "30"], "below the output's Nyquist"),
     (["--cutoff-hz", "0"], "must be above 0"),
-    (["--rate-hz", "0"], "--rate-hz must be > 0"),
+    (["--rate-hz", "0"], "--rate-hz must be a finite number > 0"),
+    (["--rate-hz", "nan"], "--rate-hz must be a finite number > 0"),
+    (["--rate-hz", "2000"], "no upsampling"),
+    (["--max-gap-ms", "nan"], "--max-gap-ms a finite number"),
 ])
 def test_bad_settings_are_refused(session, tmp_path, capsys, extra, what):
     root, _ = session
@@ -78,3 +81,22 @@ def test_not_a_calibration_is_refused(session, tmp_path, capsys):
     code, _, err = run(["angles", str(root / "06_heel_slide.txt"), "--calibration", str(fake),
                         "-o", str(tmp_path / "a.csv")], capsys)
     assert code == 2 and "not a gonioflow calibration" in err
+    assert not (tmp_path / "a.csv").exists()
+
+
+def test_a_plot_that_cannot_be_written_leaves_no_csv(session, tmp_path, capsys):
+    root, _ = session
+    (tmp_path / "d.png").mkdir()
+    code, _, err = run(["angles", str(root / "06_heel_slide.txt"), "--calibration",
+                        str(root / "cal.json"), "-o", str(tmp_path / "ok.csv"), "--plot",
+                        str(tmp_path / "d.png")], capsys)
+    assert code == 2 and "is a directory" in err and not (tmp_path / "ok.csv").exists()
+
+
+def test_suggested_cutoff_follows_order_and_winter(session, tmp_path, capsys):
+    root, _ = session
+    base = ["angles", str(root / "06_heel_slide.txt"), "--calibration", str(root / "cal.json"),
+            "--suggest-cutoff"]
+    _, plain, _ = run(base, capsys)
+    _, other, _ = run([*base, "--order", "2", "--winter"], capsys)
+    assert "suggests a cutoff of" in plain and plain != other

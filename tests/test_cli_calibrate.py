@@ -97,7 +97,13 @@ def test_refusals_exit_2_and_write_nothing(session, tmp_path, capsys):
         (["--protocol", str(short)], "protocol lists 5 button presses but the recording has 6"),
         (["--protocol", str(tmp_path / "none.toml")], "no such file"),
         (["--protocol", str(session / "calibration_protocol.toml"), "--max-motion-deg", "0"],
-         "must be > 0"),
+         "must be finite numbers > 0"),
+        (["--protocol", str(session / "calibration_protocol.toml"), "--max-motion-deg", "nan"],
+         "must be finite numbers > 0"),
+        (["--protocol", str(session / "calibration_protocol.toml"), "--save-protocol",
+          str(out)], "must be a .toml file"),
+        (["--protocol", str(session / "calibration_protocol.toml"), "--save-protocol",
+          str(tmp_path)], "must be a .toml file"),
     ]
     for extra, what in cases:
         code, _, err = run(["calibrate", str(session / "calibration.txt"), "-o", str(out),

@@ -50,22 +50,25 @@ def test_calibrated_exercise_angles_follow_the_truth():
 
 
 def _hold_recording(levels_counts, *, press_s=(1.0,), moving=None, name="AA"):
-    """A 2-channel recording holding each level for 2 s with a button press 1 s into the hold.
+    """A 3-channel recording holding each level for 2 s with a button press 1 s into the hold.
 
-    levels_counts: list of (ch0, ch1) levels; moving: index of a hold that ramps instead.
+    levels_counts: list of (hip, knee, ankle) levels; moving: index of a hold that ramps instead.
     """
     fs = 1000
     rows, di = [], []
-    for k, (a, b) in enumerate(levels_counts):
+    for k, levels in enumerate(levels_counts):
         n = 2 * fs
         ramp = np.linspace(0, 4000, n) if k == moving else np.zeros(n)
-        rows.append(np.column_stack([np.full(n, a) + ramp, np.full(n, b)]))
+        block = np.column_stack([np.full(n, float(v)) for v in levels])
+        block[:, 0] += ramp
+        rows.append(block)
         d = np.zeros(n, dtype=np.int64)
         for p in press_s:
             d[int(p * fs): int(p * fs) + 200] = 1
         di.append(d)
-    samples = np.vstack(rows).astype(np.int64)
-    chans = [Channel(1, "hip_fe", "GONIO", 16), Channel(2, "knee_fe", "GONIO", 16)]
+    samples = np.vstack(rows).round().astype(np.int64)
+    chans = [Channel(1, "hip_fe", "GONIO", 16), Channel(2, "knee_fe", "GONIO", 16),
+             Channel(3, "ankle_fe", "GONIO", 16)]
     dev = Device(name, "biosignalsplux", float(fs), chans, samples, np.arange(len(samples)),
                  digital={"DI": np.concatenate(di)})
     from gonioflow.ingest.events import digital_events
@@ -77,95 +80,118 @@ def _protocol(*pairs, montage=None):
     return Protocol(tuple(ProtocolEvent(j, a) for j, a in pairs), montage)
 
 
-THREE = {"hip": "hip_fe", "knee": "knee_fe", "ankle": "knee_fe"}
+MONTAGE = {"hip": "hip_fe", "knee": "knee_fe", "ankle": "ankle_fe"}
+Z = 32768
+# hip 0 -> 90 deg at 200 counts/deg, knee 0 -> 100 deg at 190, ankle 0 -> -30 deg at 210
+GOOD_LEVELS = [(Z, Z, Z), (Z + 18000, Z, Z), (Z, Z, Z), (Z, Z + 19000, Z), (Z, Z, Z),
+               (Z, Z, Z - 6300)]
+GOOD_PAIRS = [("hip", 0), ("hip", 90), ("knee", 0), ("knee", 100), ("ankle", 0), ("ankle", -30)]
 
 
 def test_exact_two_point_line_on_a_known_recording():
-    # hip channel: 32768 at 0 deg, 32768 + 200*90 at 90 deg -> gain 200, offset 32768
-    rec = _hold_recording([(32768, 30000), (32768 + 18000, 30000), (32768, 30000),
-                           (32768, 31000), (32768, 30000), (32768, 33000)])
-    prot = _protocol(("hip", 0), ("hip", 90), ("knee", 0), ("knee", 10), ("ankle", 0),
-                     ("ankle", 30), montage={"hip": "hip_fe", "knee": "knee_fe",
-                                             "ankle": "knee_fe"})
-    cal = calibrate_recording(rec, prot)
+    cal = calibrate_recording(_hold_recording(GOOD_LEVELS), _protocol(*GOOD_PAIRS,
+                                                                      montage=MONTAGE))
     assert cal.joints["hip"].gain_counts_per_deg == pytest.approx(200.0)
-    assert cal.joints["hip"].offset_counts == pytest.approx(32768.0)
-    assert cal.joints["knee"].gain_counts_per_deg == pytest.approx(100.0)
-    # knee gain 100 counts/deg is about half of nominal: a warning, not a refusal
+    assert cal.joints["hip"].offset_counts == pytest.approx(Z)
+    assert cal.joints["knee"].gain_counts_per_deg == pytest.approx(190.0)
+    assert cal.joints["ankle"].gain_counts_per_deg == pytest.approx(210.0)
+    assert cal.warnings == ()
+    # the same, with the montage detected from the events
+    auto = calibrate_recording(_hold_recording(GOOD_LEVELS), _protocol(*GOOD_PAIRS))
+    assert {j: c.channel for j, c in auto.joints.items()} == MONTAGE
+
+
+def test_a_gain_a_third_off_nominal_is_a_warning():
+    levels = list(GOOD_LEVELS)
+    levels[3] = (Z, Z + 13000, Z)  # knee: 130 counts/deg, 65 % of nominal
+    cal = calibrate_recording(_hold_recording(levels), _protocol(*GOOD_PAIRS, montage=MONTAGE))
+    assert cal.joints["knee"].gain_counts_per_deg == pytest.approx(130.0)
     assert any("knee: gain" in w and "wrong channel" in w for w in cal.warnings)
 
 
 def test_three_points_give_least_squares_and_residuals():
-    rec = _hold_recording([(32768, 0), (32768 + 9000, 0), (32768 + 18100, 0),
-                           (0, 100), (0, 20000), (0, 100), (0, 20000)])
-    prot = _protocol(("hip", 0), ("hip", 45), ("hip", 90), ("knee", 0), ("knee", 100),
-                     ("ankle", 0), ("ankle", 100), montage={"hip": "hip_fe", "knee": "knee_fe",
-                                                            "ankle": "knee_fe"})
-    cal = calibrate_recording(rec, prot)
-    hip = cal.joints["hip"]
-    # numpy's least squares on the same points, as an independent check
-    g, o = np.polyfit([0, 45, 90], [32768, 32768 + 9000, 32768 + 18100], 1)
+    levels = [(Z, Z, Z), (Z + 9000, Z, Z), (Z + 18100, Z, Z)] + GOOD_LEVELS[2:]
+    pairs = [("hip", 0), ("hip", 45), ("hip", 90)] + GOOD_PAIRS[2:]
+    hip = calibrate_recording(_hold_recording(levels), _protocol(*pairs, montage=MONTAGE)
+                              ).joints["hip"]
+    # the normal equations of the line, solved here by hand
+    x, y = np.array([0.0, 45.0, 90.0]), np.array([Z, Z + 9000.0, Z + 18100.0])
+    g = ((x - x.mean()) * (y - y.mean())).sum() / ((x - x.mean()) ** 2).sum()
+    o = y.mean() - g * x.mean()
     assert hip.gain_counts_per_deg == pytest.approx(g) and hip.offset_counts == pytest.approx(o)
     assert hip.quality["max_residual_deg"] > 0.1
     assert sum(p.residual_deg for p in hip.points) == pytest.approx(0, abs=1e-9)
 
 
 def test_negative_gain_is_reported():
-    rec = _hold_recording([(40000, 0), (30000, 0), (0, 100), (0, 20000), (0, 100), (0, 20000)])
-    prot = _protocol(("hip", 0), ("hip", 50), ("knee", 0), ("knee", 100), ("ankle", 0),
-                     ("ankle", 100), montage=THREE)
-    cal = calibrate_recording(rec, prot)
+    levels = list(GOOD_LEVELS)
+    levels[1] = (Z - 18000, Z, Z)  # hip reads against the nominal direction
+    cal = calibrate_recording(_hold_recording(levels), _protocol(*GOOD_PAIRS, montage=MONTAGE))
     assert cal.joints["hip"].quality["sign"] == "-"
     assert any("negative gain" in w for w in cal.warnings)
 
 
-GOOD_LEVELS = [(32768, 0), (50000, 0), (0, 100), (0, 20000), (0, 100), (0, 20000)]
-GOOD_PAIRS = [("hip", 0), ("hip", 90), ("knee", 0), ("knee", 100), ("ankle", 0), ("ankle", 100)]
-
-
-@pytest.mark.parametrize("levels, pairs, moving, what", [
-    (GOOD_LEVELS, GOOD_PAIRS[:5], None, "protocol lists 5 button presses but the recording has 6"),
-    (GOOD_LEVELS + [(1, 1)], GOOD_PAIRS, None, "lists 6 button presses but the recording has 7"),
-    (GOOD_LEVELS, [("hip", 0), ("knee", 90)] + GOOD_PAIRS[2:], None,
+@pytest.mark.parametrize("levels, pairs, moving, montage, what", [
+    (GOOD_LEVELS, GOOD_PAIRS[:5], None, MONTAGE,
+     "protocol lists 5 button presses but the recording has 6"),
+    (GOOD_LEVELS + [(Z, Z, Z)], GOOD_PAIRS, None, MONTAGE,
+     "lists 6 button presses but the recording has 7"),
+    (GOOD_LEVELS, [("hip", 0), ("knee", 90)] + GOOD_PAIRS[2:], None, MONTAGE,
      "joint hip has 1 calibration point"),
-    (GOOD_LEVELS, [("hip", 0), ("hip", 0)] + GOOD_PAIRS[2:], None, "same angle"),
-    ([(32768, 0), (32768, 0)] + GOOD_LEVELS[2:], GOOD_PAIRS, None, "same raw value"),
-    (GOOD_LEVELS, GOOD_PAIRS, 1, "event 2 (hip at 90 deg): the joint was moving"),
+    (GOOD_LEVELS, [("hip", 0), ("hip", 0)] + GOOD_PAIRS[2:], None, MONTAGE, "same angle"),
+    ([(Z, Z, Z), (Z, Z, Z)] + GOOD_LEVELS[2:], GOOD_PAIRS, None, MONTAGE,
+     "hip: channel hip_fe changed by only 0.0 deg"),
+    (GOOD_LEVELS, GOOD_PAIRS, 1, MONTAGE, "event 2 (hip at 90 deg): the joint was moving"),
+    # knee and ankle channels swapped in the montage: neither moved at the other's events
+    (GOOD_LEVELS, GOOD_PAIRS, None, {"hip": "hip_fe", "knee": "ankle_fe", "ankle": "knee_fe"},
+     "knee: channel ankle_fe changed by only 0.0 deg"),
+    (GOOD_LEVELS, GOOD_PAIRS, None, {"hip": "hip_fe", "knee": "knee_fe", "ankle": "knee_fe"},
+     "several joints on channel knee_fe"),
+    # 89 typed as 8.9: the gain comes out ten times nominal
+    (GOOD_LEVELS, [("hip", 0), ("hip", 9.0)] + GOOD_PAIRS[2:], None, MONTAGE,
+     "hip: gain 2000.00 counts/deg is 1007 % of PLUX's nominal"),
 ])
-def test_refusals(levels, pairs, moving, what):
+def test_refusals(levels, pairs, moving, montage, what):
     rec = _hold_recording(levels, moving=moving)
-    with pytest.raises(InputError, match=what.replace("(", r"\(").replace(")", r"\)")) as exc:
-        calibrate_recording(rec, _protocol(*pairs, montage=THREE))
+    with pytest.raises(InputError) as exc:
+        calibrate_recording(rec, _protocol(*pairs, montage=montage))
+    assert what in str(exc.value), str(exc.value)
     assert str(exc.value).startswith("cal.txt: ")
     if moving is not None:
         assert "t = 3.000 s" in str(exc.value)  # hold 2 starts at 2 s, button 1 s into it
 
 
 def test_ambiguous_montage_is_refused_with_candidates():
-    # both channels change alike at the hip events: no telling them apart
-    rec = _hold_recording([(30000, 30000), (40000, 40000), (30000, 30000), (30000, 30000),
-                           (30000, 30000), (30000, 30000)])
+    # hip and knee channels change alike at the hip events: no telling them apart
+    levels = [(Z, Z, Z), (Z + 10000, Z + 10000, Z)] + GOOD_LEVELS[2:]
     with pytest.raises(InputError, match=r"hip channel is ambiguous: candidates") as exc:
-        calibrate_recording(rec, _protocol(*GOOD_PAIRS))
+        calibrate_recording(_hold_recording(levels), _protocol(*GOOD_PAIRS))
     assert "hip_fe 50.4 deg" in str(exc.value) and "knee_fe 50.4 deg" in str(exc.value)
+
+
+def test_bad_settings_are_refused():
+    rec = _hold_recording(GOOD_LEVELS)
+    for kw in ({"max_motion_deg": float("nan")}, {"window_s": 0.0}, {"window_s": float("inf")}):
+        with pytest.raises(InputError, match="must be a finite number > 0"):
+            calibrate_recording(rec, _protocol(*GOOD_PAIRS, montage=MONTAGE), **kw)
 
 
 def test_time_s_events_need_no_button():
     rec = _hold_recording(GOOD_LEVELS, press_s=())
     events = tuple(ProtocolEvent(j, a, time_s=2.0 * k + 1.1) for k, (j, a) in enumerate(GOOD_PAIRS))
-    cal = calibrate_recording(rec, Protocol(events, THREE))
+    cal = calibrate_recording(rec, Protocol(events, MONTAGE))
     assert [p.time_s for p in cal.joints["hip"].points] == [1.1, 3.1]
-    assert cal.joints["hip"].gain_counts_per_deg == pytest.approx((50000 - 32768) / 90)
+    assert cal.joints["hip"].gain_counts_per_deg == pytest.approx(200.0)
 
 
 def test_apply_refuses_another_device_and_another_layout():
     rec = _hold_recording(GOOD_LEVELS)
-    cal = calibrate_recording(rec, _protocol(*GOOD_PAIRS, montage=THREE))
+    cal = calibrate_recording(rec, _protocol(*GOOD_PAIRS, montage=MONTAGE))
     other = _hold_recording(GOOD_LEVELS, name="BB")
     with pytest.raises(InputError, match="calibration is for device AA, but cal.txt was recorded "
                                          "with BB"):
         apply_calibration(other, cal, cal_source="cal.json")
     relabelled = _hold_recording(GOOD_LEVELS)
-    relabelled.devices[0].channels[1] = Channel(2, "ankle_fe", "GONIO", 16)
-    with pytest.raises(InputError, match=r"calibration is for channels \[1:hip_fe, 2:knee_fe\]"):
+    relabelled.devices[0].channels[1] = Channel(2, "knee_xx", "GONIO", 16)
+    with pytest.raises(InputError, match=r"calibration is for channels \[1:hip_fe, 2:knee_fe"):
         apply_calibration(relabelled, cal, cal_source="cal.json")

@@ -13,6 +13,11 @@ against a baseline run in the same process: ``scipy.signal.filtfilt`` with (b, a
 ``butter(5, 6 Hz)`` plus slicing ``[::20]`` (no anti-aliasing, no derivatives: what a quick
 script does). Not a test: tests never assert on time.
 
+Then the whole chain of ``gonioflow angles`` (``angles_frame``: apply_calibration of three
+joints, gap filling, filter, resampling, derivatives, the DataFrame) on the same counts, with
+each derivative method (the Kalman smoother is the slow one: about 0.5 s per joint for
+10 minutes at 1 kHz).
+
 Run: ``python bench/conditioning.py [--minutes M] [--repeat K]``.
 """
 
@@ -96,6 +101,33 @@ def main() -> None:
           f"{np.abs(vel[inner]).max():.1f} deg/s, |acc| max {np.abs(acc[inner]).max():.1f} "
           f"deg/s^2, |jerk| max {np.abs(jerk[inner]).max():.1f} deg/s^3 (whole: "
           f"{np.abs(jerk).max():.1f}: this synthetic signal does not start or end at rest)")
+    end_to_end(counts, max(1, args.repeat // 2))
+
+
+def end_to_end(counts: np.ndarray, repeat: int) -> None:
+    """The whole `gonioflow angles` chain on the same counts: apply_calibration, gap filling,
+    filter, resampling, derivatives and the DataFrame, with each derivative method."""
+    from gonioflow.calibrate import Calibration, JointCalibration
+    from gonioflow.filters.conditioning import angles_frame
+    from gonioflow.recording import Channel, Device, Recording
+
+    labels = ["hip_fe", "hip_aa", "knee_fe", "knee_vv", "ankle_fe", "ankle_ie"]
+    chans = [Channel(k + 1, lab, "GONIO", 16) for k, lab in enumerate(labels)]
+    dev = Device("00:07:80:00:00:01", "biosignalsplux", FS_HZ, chans, counts,
+                 np.arange(counts.shape[0]), digital={"DI": np.zeros(counts.shape[0], int)})
+    rec = Recording([dev], "opensignals-txt", "bench.txt")
+    joints = {j: JointCalibration(j, lab, k, 198.6, 32768.0, ())
+              for j, lab, k in (("hip", "hip_fe", 1), ("knee", "knee_fe", 3),
+                                ("ankle", "ankle_fe", 5))}
+    layout = [{"number": c.number, "label": c.label, "sensor": c.sensor,
+               "resolution_bits": c.resolution_bits} for c in chans]
+    cal = Calibration(joints, {"device": {"name": dev.name, "family": dev.family,
+                                          "sampling_rate_hz": FS_HZ}, "channels": layout})
+    for method in ("filtered", "kalman"):
+        t, _ = best(lambda m=method: angles_frame(rec, cal, with_derivatives=True, method=m),
+                    repeat)
+        print(f"  end to end, angles_frame(..., method={method!r}): {t:.3f} s "
+              f"(target < 0.5 s: {'met' if t < 0.5 else 'NOT met'})")
 
 
 if __name__ == "__main__":

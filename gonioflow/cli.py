@@ -139,6 +139,24 @@ def refuse_overwriting_input(output: Path, *inputs: Path) -> None:
             raise InputError(str(output), f"is the input {path}: refusing to overwrite it")
 
 
+def read_input_bytes(path: Path) -> bytes:
+    """The bytes of an input file, or a one-line refusal (missing, not a file, unreadable)."""
+    if not path.is_file():
+        raise InputError(str(path), "no such file" if not path.exists() else "is not a file")
+    try:
+        return path.read_bytes()
+    except OSError as exc:
+        raise InputError(str(path), f"cannot be read ({exc.strerror})") from None
+
+
+def read_input_text(path: Path) -> str:
+    """The UTF-8 text of an input file, or a one-line refusal."""
+    try:
+        return read_input_bytes(path).decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(str(path), "is not UTF-8 text") from None
+
+
 def _only_device(rec, name: str):
     from dataclasses import replace
 

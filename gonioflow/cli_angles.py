@@ -101,11 +101,11 @@ def angles(file: Path, cal_path: Path, output: Path | None, cutoff_hz: float, or
 
 
 def _read_json(path: Path) -> object:
-    if not path.is_file():
-        raise InputError(str(path), "no such file" if not path.exists() else "is not a file")
+    from gonioflow.cli import read_input_text
+
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        return json.loads(read_input_text(path))
+    except json.JSONDecodeError as exc:
         raise InputError(str(path), f"not readable JSON ({exc})") from None
 
 

@@ -53,7 +53,7 @@ def calibrate(file: Path, protocol_path: Path | None, output: Path, save_protoco
     for out in (output, save_protocol):
         if out is not None and out.is_dir():
             raise InputError(str(out), "is a directory; give a file name")
-    from gonioflow.cli import refuse_overwriting_input
+    from gonioflow.cli import read_input_text, refuse_overwriting_input
 
     inputs = [file] + ([protocol_path] if protocol_path else [])
     for out in (output, save_protocol):
@@ -61,7 +61,7 @@ def calibrate(file: Path, protocol_path: Path | None, output: Path, save_protoco
             refuse_overwriting_input(out, *inputs)
     rec = read_recording(file)
     if protocol_path is not None:
-        protocol = parse_protocol(_read_text(protocol_path), source=str(protocol_path))
+        protocol = parse_protocol(read_input_text(protocol_path), source=str(protocol_path))
     else:
         protocol = _wizard(rec, window_s=window_s)
     cal = calibrate_recording(rec, protocol, sha256=rec.sha256, window_s=window_s,
@@ -77,15 +77,6 @@ def calibrate(file: Path, protocol_path: Path | None, output: Path, save_protoco
     if save_protocol is not None:
         write_text_atomic(save_protocol, format_protocol(_with_montage(protocol, cal)))
     click.echo(f"calibration written to {output}")
-
-
-def _read_text(path: Path) -> str:
-    if not path.is_file():
-        raise InputError(str(path), "no such file" if not path.exists() else "is not a file")
-    try:
-        return path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(str(path), f"cannot be read ({exc})") from None
 
 
 def _with_montage(protocol, cal):

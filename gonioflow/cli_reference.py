@@ -38,7 +38,7 @@ def reference(angles_csv: Path, posture: str | None, backrest_deg: float | None,
 
     from gonioflow.angles_csv import ANGLE_NAMES, parse_angles_csv
     from gonioflow.atomic import write_bytes_atomic, write_text_atomic
-    from gonioflow.cli import refuse_overwriting_input
+    from gonioflow.cli import read_input_bytes, read_input_text, refuse_overwriting_input
     from gonioflow.reference_io import FORMATS, reference_bytes, sidecar_path
     from gonioflow.trajectories.limits import parse_kinematic_limits
     from gonioflow.trajectories.reference import ReferenceError, build_reference
@@ -60,14 +60,14 @@ def reference(angles_csv: Path, posture: str | None, backrest_deg: float | None,
     limits = None
     rom_limits = base_rom
     if limits_path is not None:
-        text = _read_text(limits_path)
+        text = read_input_text(limits_path)
         limits = parse_kinematic_limits(text, source=str(limits_path))
         rom_limits = parse_limits_toml(text, source=str(limits_path), base=base_rom)
-    data = _read_bytes(angles_csv)
+    data = read_input_bytes(angles_csv)
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
-        raise InputError(str(angles_csv), "not UTF-8 text (an Angles CSV?)") from None
+        raise InputError(str(angles_csv), "is not UTF-8 text") from None
     frame = parse_angles_csv(text, source=str(angles_csv))
     provenance = {"input": angles_csv.name, "sha256": hashlib.sha256(data).hexdigest(),
                   "rom_k_sd": rom_k_sd, "rom_policy": rom_policy}
@@ -114,17 +114,3 @@ def _start_pose(text: str | None, source: str) -> tuple[float, float, float] | N
     return values  # type: ignore[return-value]
 
 
-def _read_bytes(path: Path) -> bytes:
-    if not path.is_file():
-        raise InputError(str(path), "no such file" if not path.exists() else "is not a file")
-    try:
-        return path.read_bytes()
-    except OSError as exc:
-        raise InputError(str(path), f"cannot be read ({exc.strerror})") from None
-
-
-def _read_text(path: Path) -> str:
-    try:
-        return _read_bytes(path).decode("utf-8")
-    except UnicodeDecodeError:
-        raise InputError(str(path), "not UTF-8 text") from None

@@ -59,6 +59,22 @@ def digital_events(device: Device) -> list[Event]:
     return sorted(events, key=lambda e: (e.time_s, e.source))
 
 
+def recording_events(devices: list[Device]) -> list[Event]:
+    """Every device's digital-input events, in time order (then by device).
+
+    Examples
+    --------
+    >>> a = Device("a", "biosignalsplux", 1000.0, [], np.zeros((3, 0)), np.arange(3),
+    ...            digital={"DI": np.array([0, 0, 1])})
+    >>> b = Device("b", "biosignalsplux", 1000.0, [], np.zeros((3, 0)), np.arange(3),
+    ...            digital={"DI": np.array([0, 1, 1])})
+    >>> [(e.device, e.row) for e in recording_events([a, b])]
+    [('b', 1), ('a', 2)]
+    """
+    return sorted((e for dev in devices for e in digital_events(dev)),
+                  key=lambda e: (e.time_s, e.device))
+
+
 def parse_annotations(text: str, *, source: str) -> list[Event]:
     """Events from the text of an ``<name>_EventsAnnotation.txt`` sidecar.
 

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from gonioflow.errors import InputError
-from gonioflow.ingest.events import digital_events
+from gonioflow.ingest.events import recording_events
 from gonioflow.ingest.nseq import CounterError, counter_bits, sample_index_from_nseq
 from gonioflow.ingest.opensignals_txt import SUPPORTED_ANALOG_RESOLUTIONS
 from gonioflow.recording import Channel, Device, Recording
@@ -129,9 +129,7 @@ def _parse(h5: Any, source: str) -> Recording:
     if root:
         header["/"] = root
     first = devices[0].metadata
-    events = sorted(
-        (e for dev in devices for e in digital_events(dev)), key=lambda e: (e.time_s, e.device)
-    )
+    events = recording_events(devices)
     return Recording(
         devices=devices,
         format="opensignals-h5",

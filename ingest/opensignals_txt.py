@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gonioflow.errors import InputError
-from gonioflow.ingest.events import digital_events
+from gonioflow.ingest.events import recording_events
 from gonioflow.ingest.nseq import CounterError, counter_bits, sample_index_from_nseq
 from gonioflow.recording import Channel, Device, Recording
 
@@ -105,9 +105,7 @@ def parse_opensignals_txt(
     values = _parse_rows(data, start, stop, n_cols, body_line, source)
     devices = [_device(lay, values, body_line, source) for lay in layouts]
     first = layouts[0].meta
-    events = sorted(
-        (e for dev in devices for e in digital_events(dev)), key=lambda e: (e.time_s, e.device)
-    )
+    events = recording_events(devices)
     return Recording(
         devices=devices,
         format="opensignals-txt",

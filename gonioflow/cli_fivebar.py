@@ -49,7 +49,7 @@ class LegInput:
 @click.option("--geometry", "geometry_path", type=click.Path(path_type=Path),
               help="Device geometry TOML ([device] l1_m..l5_m, x_m, mode_chain1, mode_chain2, "
                    "min_heel_y_m; [subject] thigh_m, leg_m). Default: the shipped one "
-                   "(Table II, L5 = 0.70 m, x = 0.225 m).")
+                   "(Table II, L5 = 1.125 m, x = 0.45 m).")
 @click.option("-o", "--output", type=click.Path(path_type=Path),
               help="Five-bar CSV to write: time_s, xe_m, ye_m, q1..q4_rad, dq1_rad_s, "
                    "dq2_rad_s and the margins.")

@@ -561,6 +561,13 @@ def _parse_values(
     if has_comma and has_point:
         _raise_mixed_separators(rows, first_line, source)
     decimal = "," if has_comma else "."
+    if has_comma:
+        commas = re.findall(r"\d*,(\d+)", body)
+        if commas and all(len(frac) == 3 for frac in commas):
+            example = re.search(r"[-+]?\d*,\d{3}", body).group(0)
+            raise InputError(source, f"values like {example!r} read as well with a thousands "
+                             "separator as with a decimal comma: export with a decimal point",
+                             f"line {first_line}")
     try:
         frame = pd.read_csv(
             io.StringIO(body + "\n"), sep="\t", header=None, names=list(range(n_cols)),

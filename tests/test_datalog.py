@@ -458,3 +458,15 @@ def test_refuses_a_full_rate_channel_short_of_its_values() -> None:
     err = _refused(_export(_basic_head(), _rows(grid)))
     assert f"header says {N} values but its column holds {N - 3}" in err.what
     assert err.where == f"line {7 + N - 2}, column 3"
+
+
+def test_comma_values_that_could_be_thousands_are_refused(tmp_path):
+    # every comma value has three digits after it: 1,234 could be 1.234 or 1234
+    text = ("Channel 1: 'FX', 3 values, engineering units: deg, sample rate: 100 Hz\n"
+            "1,234\n1,250\n1,300\n")
+    path = tmp_path / "t.txt"
+    path.write_text(text)
+    with pytest.raises(InputError, match="thousands separator"):
+        read_recording(path)
+    path.write_text(text.replace("1,250", "1,25"))  # another number of decimals: a decimal comma
+    assert read_recording(path).devices[0].samples[:, 0].tolist() == [1.234, 1.25, 1.3]

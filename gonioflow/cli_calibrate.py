@@ -3,8 +3,9 @@
 With ``--protocol P.toml`` it runs without questions. Without it, it is a wizard: it lists the
 detected events (time, motion, which channel moved), asks the joint and the angle read at each
 (offering defaults: events in pairs for hip, knee and ankle, neutral first, then 90, 90 and -30
-deg), proposes the montage, shows the fit and its quality,
-warns where it should, and asks before saving. ``--save-protocol P.toml`` keeps the answers.
+deg, or, with ``--protocol P.toml --wizard``, the protocol's answers), proposes the montage,
+shows the fit and its quality, warns where it should, and asks before saving.
+``--save-protocol P.toml`` keeps the answers.
 """
 
 from __future__ import annotations
@@ -32,8 +33,10 @@ DEFAULT_END_DEG = {"hip": 90.0, "knee": 90.0, "ankle": -30.0}
               help="Window centred on each event for the held value.")
 @click.option("--max-motion-deg", type=float, default=1.0, show_default=True,
               help="Refuse an event whose joint moved more than this in the window.")
+@click.option("--wizard", is_flag=True,
+              help="Ask the questions even with --protocol, offering its answers as defaults.")
 def calibrate(file: Path, protocol_path: Path | None, output: Path, save_protocol: Path | None,
-              window_s: float, max_motion_deg: float) -> None:
+              window_s: float, max_motion_deg: float, wizard: bool) -> None:
     """Two-point calibration of hip, knee and ankle from FILE's push-button events."""
     import math
 
@@ -62,15 +65,16 @@ def calibrate(file: Path, protocol_path: Path | None, output: Path, save_protoco
     rec = read_recording(file)
     if protocol_path is not None:
         protocol = parse_protocol(read_input_text(protocol_path), source=str(protocol_path))
-    else:
-        protocol = _wizard(rec, window_s=window_s)
+    if protocol_path is None or wizard:
+        protocol = _wizard(rec, window_s=window_s,
+                           defaults=protocol if protocol_path is not None else None)
     cal = calibrate_recording(rec, protocol, sha256=rec.sha256, window_s=window_s,
                               max_motion_deg=max_motion_deg)
     click.echo(format_fit(cal))
     for warning in cal.warnings:
         click.echo(f"warning: {warning}", err=True)
-    if protocol_path is None and not click.confirm(f"Save the calibration to {output}?",
-                                                   default=True):
+    if (protocol_path is None or wizard) and not click.confirm(
+            f"Save the calibration to {output}?", default=True):
         click.echo("calibration not saved")
         return
     write_text_atomic(output, json.dumps(cal.to_dict(), indent=2) + "\n")
@@ -101,7 +105,7 @@ def format_fit(cal) -> str:
     return "\n".join(lines)
 
 
-def _wizard(rec, *, window_s: float):
+def _wizard(rec, *, window_s: float, defaults=None):
     """Ask joint and angle of each detected event, then the montage; return the Protocol."""
     import numpy as np
 
@@ -125,24 +129,26 @@ def _wizard(rec, *, window_s: float):
             raise InputError(rec.source, str(exc), f"t = {t:.3f} s") from None
     start = hold_at(dev, min(window_s / 2, dev.time_s[-1]), window_s=window_s)
     click.echo(f"{len(times)} events in {rec.source} (device {dev.name}):")
-    click.echo("  #   time_s  motion_deg  moved channel (change since the previous hold)")
-    previous = start
+    click.echo("  #   time_s  motion_deg  moved channel (away from the pose at the start)")
     for k, h in enumerate(holds, start=1):
-        change = np.abs(h.raw_counts - previous.raw_counts) / gains
+        change = np.abs(h.raw_counts - start.raw_counts) / gains
         col = int(np.argmax(change))
-        click.echo(f"  {k:<3} {h.time_s:7.3f}  {float(np.max(h.motion_deg)):10.2f}  "
-                   f"{labels[col]} ({change[col]:.1f} deg)")
-        previous = h
+        moved = (f"{labels[col]} ({change[col]:.1f} deg)" if change[col] >= 5.0
+                 else "none: at the starting pose")
+        click.echo(f"  {k:<3} {h.time_s:7.3f}  {float(np.max(h.motion_deg)):10.2f}  {moved}")
 
     events = []
     seen: dict[str, int] = {}
+    offered = [ev for ev in defaults.events if ev.time_s is None] if defaults else []
     for k, h in enumerate(holds):
-        default_joint = JOINTS[min(k // 2, len(JOINTS) - 1)]
+        default_joint = (offered[k].joint if k < len(offered)
+                         else JOINTS[min(k // 2, len(JOINTS) - 1)])
         joint = click.prompt(f"event {k + 1} at t = {h.time_s:.3f} s: joint",
                              type=click.Choice(JOINTS), default=default_joint)
         n = seen.get(joint, 0)
         seen[joint] = n + 1
-        default_angle = DEFAULT_END_DEG[joint] if n == 1 else 0.0
+        default_angle = (offered[k].angle_deg if k < len(offered) and offered[k].joint == joint
+                         else DEFAULT_END_DEG[joint] if n == 1 else 0.0)
         angle = click.prompt(f"event {k + 1}: {joint} angle read (deg)", type=float,
                              default=default_angle)
         if not np.isfinite(angle):
@@ -158,6 +164,8 @@ def _wizard(rec, *, window_s: float):
                                      candidates=gonio or None)
         except MontageError as exc:
             click.echo(f"montage: {exc}")
+    if defaults is not None and defaults.montage and montage is None:
+        montage = dict(defaults.montage)
     if montage is not None:
         click.echo("proposed montage: " + ", ".join(f"{j} = {c}" for j, c in montage.items()))
         if not click.confirm("Use this montage?", default=True):

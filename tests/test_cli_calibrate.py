@@ -114,3 +114,20 @@ def test_refusals_exit_2_and_write_nothing(session, tmp_path, capsys):
     code, _, err = run(["calibrate", str(session / "01_straight_leg_raise.txt"), "-o", str(out)],
                        capsys)
     assert code == 2 and "no button events" in err and not out.exists()
+
+
+def test_wizard_offers_the_protocols_answers(session, tmp_path):
+    # every question answered with Enter: the protocol's joints and angles are the defaults
+    truth = json.loads((session / "calibration_truth.json").read_text())
+    out = tmp_path / "w.json"
+    result = CliRunner().invoke(cli, ["calibrate", str(session / "calibration.txt"), "--protocol",
+                                      str(session / "calibration_protocol.toml"), "--wizard",
+                                      "-o", str(out)], input="\n" * 20)
+    assert result.exit_code == 0, result.output
+    ends = [p["angle_deg"] for p in truth["presses"] if p["angle_deg"] != 0]
+    assert all(f"[{float(a)}]" in result.output for a in ends)  # offered as defaults
+    assert "none: at the starting pose" in result.output  # the neutral holds
+    cal = json.loads(out.read_text())
+    for joint in ("hip", "knee", "ankle"):
+        assert cal["joints"][joint]["gain_counts_per_deg"] == pytest.approx(
+            truth["joints"][joint]["gain_counts_per_deg"], rel=0.005)

@@ -39,8 +39,14 @@ def reference(angles_csv: Path, posture: str | None, backrest_deg: float | None,
     from gonioflow.angles_csv import ANGLE_NAMES, parse_angles_csv
     from gonioflow.atomic import write_bytes_atomic, write_text_atomic
     from gonioflow.cli import read_input_bytes, read_input_text, refuse_overwriting_input
-    from gonioflow.reference_io import FORMATS, reference_bytes, sidecar_path
-    from gonioflow.trajectories.limits import parse_kinematic_limits
+    from gonioflow.reference_io import (
+        FORMATS,
+        reference_bytes,
+        sidecar_path,
+        written_positions_rad,
+    )
+    from gonioflow.trajectories.jerk_limited import verify_limits
+    from gonioflow.trajectories.limits import KinematicLimits, parse_kinematic_limits
     from gonioflow.trajectories.reference import ReferenceError, build_reference
     from gonioflow.trajectories.rom import RomViolationError, parse_limits_toml, table4_limits
 
@@ -52,6 +58,7 @@ def reference(angles_csv: Path, posture: str | None, backrest_deg: float | None,
     inputs = [angles_csv] + ([limits_path] if limits_path else [])
     for out in (output, side):
         refuse_overwriting_input(out, *inputs)
+    _refuse_clobbering(side)
     start = _start_pose(start_pose, str(angles_csv))
     try:
         base_rom = table4_limits(k_sd=rom_k_sd)
@@ -87,7 +94,14 @@ def reference(angles_csv: Path, posture: str | None, backrest_deg: float | None,
     except ReferenceError as exc:
         where = f"t = {exc.time_s:.3f} s" if exc.time_s is not None else None
         raise InputError(str(angles_csv), str(exc), where) from None
-    write_bytes_atomic(output, reference_bytes(ref, output.suffix))
+    content = reference_bytes(ref, output.suffix)
+    # verified, not trusted: the samples as they will be read from the file
+    written = verify_limits(written_positions_rad(content, output.suffix),
+                            dt_s=ref.sidecar["dt_s"], limits=limits or KinematicLimits())
+    if not written["ok"]:
+        raise InputError(str(output), "the samples as written fail the limits check (rounding?)")
+    ref.sidecar["verification"]["written_file_ok"] = True
+    write_bytes_atomic(output, content)
     write_text_atomic(side, json.dumps(ref.sidecar, indent=2) + "\n")
     phases = ref.sidecar["phases_s"]
     rom = ref.sidecar["rom"]
@@ -100,6 +114,19 @@ def reference(angles_csv: Path, posture: str | None, backrest_deg: float | None,
     click.echo(f"deviation from the demonstration, max deg: {dev}")
     if rom["violations"]:
         click.echo(f"range of motion: {len(rom['violations'])} violation(s), policy {rom_policy}")
+
+
+def _refuse_clobbering(side: Path) -> None:
+    """The sidecar may replace an earlier reference sidecar, never another file."""
+    if not side.exists():
+        return
+    try:
+        schema = json.loads(side.read_text(encoding="utf-8")).get("schema")
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
+        schema = None
+    if schema != "gonioflow.reference":
+        raise InputError(str(side), "exists and is not a reference sidecar: choose another -o "
+                         "(the sidecar is written beside the output as <stem>.json)")
 
 
 def _start_pose(text: str | None, source: str) -> tuple[float, float, float] | None:

@@ -5,7 +5,7 @@ ddq2_rad_s2, ddq3_rad_s2`` (q1 hip, q2 knee, q3 ankle; the Nukawa paper's joint 
 
 | extension | content |
 |---|---|
-| ``.csv`` | the columns, values to 1e-9 |
+| ``.csv`` | the columns, values at full precision (17 significant digits) |
 | ``.parquet`` | the columns (needs pyarrow) |
 | ``.mat`` | MATLAB/Simulink: one variable per column (named as the columns) and ``Ts`` (s) |
 | ``.json`` | ``{"Ts": ..., "columns": {name: [values]}, "sidecar": {...}}`` |
@@ -106,7 +106,8 @@ def reference_bytes(ref: Reference, suffix: str) -> bytes:
     suffix = suffix.lower()
     frame = reference_frame(ref)
     if suffix == ".csv":
-        return frame.to_csv(index=False, float_format="%.9f", lineterminator="\n").encode()
+        # full precision: the verification of the written samples must hold for the file
+        return frame.to_csv(index=False, float_format="%.17g", lineterminator="\n").encode()
     if suffix == ".parquet":
         try:
             import pyarrow  # noqa: F401
@@ -125,11 +126,41 @@ def reference_bytes(ref: Reference, suffix: str) -> bytes:
         return buf.getvalue()
     if suffix == ".json":
         doc = {"Ts": ref.sidecar["dt_s"],
-               "columns": {name: frame[name].round(9).tolist() for name in frame.columns},
+               "columns": {name: frame[name].tolist() for name in frame.columns},
                "sidecar": ref.sidecar}
         return json.dumps(doc).encode()
     raise InputError("reference", f"unsupported output {suffix!r}: use one of "
                      f"{', '.join(FORMATS)}")
+
+
+def written_positions_rad(content: bytes, suffix: str) -> np.ndarray:
+    """The q columns (n, 3) read back from a reference file's bytes, with independent readers.
+
+    Examples
+    --------
+    >>> ref = _example_reference()
+    >>> bool(np.array_equal(written_positions_rad(reference_bytes(ref, ".csv"), ".csv"),
+    ...                     ref.q_rad))
+    True
+    """
+    import pandas as pd
+
+    names = ["q1_rad", "q2_rad", "q3_rad"]
+    suffix = suffix.lower()
+    if suffix == ".csv":
+        frame = pd.read_csv(io.BytesIO(content))  # pandas reads floats exactly
+        return frame[names].to_numpy(float)
+    if suffix == ".parquet":
+        return pd.read_parquet(io.BytesIO(content))[names].to_numpy(float)
+    if suffix == ".mat":
+        from scipy.io import loadmat
+
+        mat = loadmat(io.BytesIO(content))
+        return np.column_stack([mat[n][:, 0] for n in names])
+    if suffix == ".json":
+        cols = json.loads(content)["columns"]
+        return np.column_stack([np.asarray(cols[n], dtype=float) for n in names])
+    raise InputError("reference", f"unsupported output {suffix!r}")
 
 
 def parse_reference_csv(text: str, *, source: str) -> pd.DataFrame:
@@ -143,7 +174,9 @@ def parse_reference_csv(text: str, *, source: str) -> pd.DataFrame:
     Examples
     --------
     >>> text = reference_bytes(_example_reference(), ".csv").decode()
-    >>> parse_reference_csv(text.replace("0.000000000,", "nan,", 1), source="r.csv")
+    >>> lines = text.splitlines()
+    >>> lines[1] = "nan" + lines[1][lines[1].index(","):]
+    >>> parse_reference_csv("\\n".join(lines), source="r.csv")
     Traceback (most recent call last):
     ...
     gonioflow.errors.InputError: r.csv: non-finite or non-numeric value in time_s, line 2

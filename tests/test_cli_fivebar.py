@@ -202,11 +202,16 @@ def test_parallel_singularity_is_refused_with_its_time(dirs, capsys):
                    f"t = {err_lib.time_s:.3f} s")
 
 
-def test_sitting_exercise_is_refused_clearly(dirs, capsys):
+def test_sitting_exercise_is_refused_clearly_over_a_bed(dirs, capsys):
     inp, out = dirs
-    assert_refused(["fivebar", str(inp / "sit.csv"), "--backrest-deg", "90", "-o",
-                    str(out / "x.csv")], capsys, out, "below its rest height", "sitting",
-                   "t = 0.000 s")
+    from importlib.resources import files
+
+    shipped = (files("gonioflow.trajectories") / "fivebar_default.toml").read_text()
+    bed = inp / "bed.toml"
+    bed.write_text(shipped.replace("min_heel_y_m = -1.0", "min_heel_y_m = -0.05"))
+    assert_refused(["fivebar", str(inp / "sit.csv"), "--backrest-deg", "90", "--geometry",
+                    str(bed), "-o", str(out / "x.csv")], capsys, out, "below its rest height",
+                   "sitting", "t = 0.000 s")
 
 
 @pytest.mark.parametrize("value", ["0.0", "-0.3", "nan", "inf"])

@@ -125,3 +125,82 @@ def test_bad_options_are_refused(tmp_path, capsys):
         assert code == 2 and what in err, (extra, err)
     code, _, err = run(["reference", str(src), "--posture", "supine", "-o", str(src)], capsys)
     assert code == 2 and "refusing to overwrite" in err
+
+
+def _written_file_within_its_sidecar_limits(csv_path, side):
+    """Independent check of the file as written: all three finite differences."""
+    ref = pd.read_csv(csv_path)
+    q = ref[["q1_rad", "q2_rad", "q3_rad"]].to_numpy()
+    dt = side["dt_s"]
+    for order, key in ((1, "velocity_rad_s"), (2, "acceleration_rad_s2"), (3, "jerk_rad_s3")):
+        d = np.abs(np.diff(q, order, axis=0)).max(axis=0) / dt ** order
+        limit = np.array([side["limits"][j][key] for j in JOINTS])
+        if np.any(d > limit * (1 + 1e-6)):
+            return False
+    return bool(np.all(ref[["dq1_rad_s", "ddq1_rad_s2"]].iloc[[0, -1]].to_numpy() == 0))
+
+
+@pytest.mark.parametrize("limits_text", ["", "[limits.knee]\nvelocity_rad_s = 0.2\n"
+                                         "acceleration_rad_s2 = 0.5\njerk_rad_s3 = 0.01\n"])
+def test_the_written_file_passes_the_check_independently(tmp_path, capsys, limits_text):
+    src = _angles_csv(tmp_path, "heel_slide")
+    extra = []
+    if limits_text:
+        (tmp_path / "l.toml").write_text(limits_text)
+        extra = ["--limits", str(tmp_path / "l.toml")]
+    code, _, err = run(["reference", str(src), "--posture", "reclined", *extra, "-o",
+                        str(tmp_path / "r.csv")], capsys)
+    assert code == 0, err
+    side = json.loads((tmp_path / "r.json").read_text())
+    assert _written_file_within_its_sidecar_limits(tmp_path / "r.csv", side)
+    assert side["verification"]["written_file_ok"] is True
+
+
+def test_angles_at_other_rates_with_rounded_times_are_accepted(tmp_path, capsys):
+    s = synth_exercise("heel_slide", seed=2, repetitions=1)
+    for rate in (30.0, 60.0, 33.3):
+        t = np.arange(0, s.truth["time_s"].iloc[-1], 1 / rate)
+        frame = pd.DataFrame({"time_s": np.round(t, 3)} | {  # written to the millisecond
+            ANGLE_COLUMNS[j]: np.interp(t, s.truth["time_s"], s.truth[ANGLE_COLUMNS[j]])
+            for j in JOINTS})
+        src = tmp_path / f"a{rate:g}.csv"
+        src.write_text(format_angles_csv(frame))
+        code, _, err = run(["reference", str(src), "--posture", "reclined", "-o",
+                            str(tmp_path / f"r{rate:g}.csv")], capsys)
+        assert code == 0, (rate, err)
+
+
+def test_rom_report_is_of_the_angles_as_given_in_their_own_time(tmp_path, capsys):
+    # a 3-sample spike to 150 deg of knee flexion at t = 2.00 s: smoothing would hide it
+    t = np.arange(0, 6, 0.02)
+    knee = 30 + 20 * np.sin(np.pi * t / 6) ** 2
+    knee[100:103] = 150.0
+    frame = pd.DataFrame({"time_s": t, "hip_flexion_deg": 20 + 0 * t, "knee_flexion_deg": knee,
+                          "ankle_dorsiflexion_deg": 0 * t})
+    src = tmp_path / "spike.csv"
+    src.write_text(format_angles_csv(frame))
+    for speed in ("1", "0.5"):
+        code, text, err = run(["reference", str(src), "--posture", "reclined", "--speed", speed,
+                               "-o", str(tmp_path / "r.csv")], capsys)
+        assert code == 2 and "knee beyond its max limit 134" in err and "t = 2.000 s" in err
+        assert "worst 150.0" in err
+
+
+def test_an_unrelated_file_is_never_replaced_by_the_sidecar(tmp_path, capsys):
+    src = _angles_csv(tmp_path, "heel_slide")
+    (tmp_path / "cal.json").write_text('{"schema": "gonioflow.calibration"}')
+    code, _, err = run(["reference", str(src), "--posture", "reclined", "-o",
+                        str(tmp_path / "cal.csv")], capsys)
+    assert code == 2 and "is not a reference sidecar" in err
+    assert (tmp_path / "cal.json").read_text() == '{"schema": "gonioflow.calibration"}'
+    assert not (tmp_path / "cal.csv").exists()
+
+
+@pytest.mark.parametrize("value", ["1e-6", "1e10", "1e300"])
+def test_implausible_limits_are_one_line_refusals(tmp_path, capsys, value):
+    src = _angles_csv(tmp_path, "heel_slide")
+    lim = tmp_path / "l.toml"
+    lim.write_text(f"[limits.hip]\nvelocity_rad_s = {value}\n")
+    code, _, err = run(["reference", str(src), "--posture", "reclined", "--limits", str(lim),
+                        "-o", str(tmp_path / "r.csv")], capsys)
+    assert code == 2 and "outside the plausible" in err and err.count("\n") == 1

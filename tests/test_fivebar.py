@@ -280,19 +280,20 @@ def test_leg_press_is_out_of_reach_of_chain_1(default):
 
 
 @pytest.mark.parametrize("number", [3, 4, 5])
-def test_sitting_exercises_hang_the_heel_below_the_bed_and_are_refused(default, number):
+def test_sitting_exercises_are_reachable_and_refused_over_a_bed(default, number):
     ex = exercise(number)
     assert ex.posture == "sitting"
     t, xe, ye, vx, vy = synth_heel(default, ex)
-    expected = int(np.flatnonzero(ye < default.min_heel_y_m)[0])
+    # the shipped geometry (no floor) reaches the sitting knee exercises
+    traj = fb.solve_trajectory(t, xe, ye, vx, vy, default)
+    assert traj.parallel_margin_rad.min() >= math.radians(5.0)
+    # a set-up on a bed refuses the heel hanging below it, at the first such sample
+    bed = dataclasses.replace(default, min_heel_y_m=-0.05)
+    expected = int(np.flatnonzero(ye < bed.min_heel_y_m)[0])
     with pytest.raises(fb.FiveBarError) as exc:
-        fb.solve_trajectory(t, xe, ye, vx, vy, default)
+        fb.solve_trajectory(t, xe, ye, vx, vy, bed)
     assert exc.value.kind == "below_floor" and exc.value.index == expected
     assert exc.value.time_s == t[expected] and "sitting" in str(exc.value)
-    # a set-up that lets the leg hang (lower floor) reaches them with this linkage
-    hanging = dataclasses.replace(default, min_heel_y_m=-1.0)
-    traj = fb.solve_trajectory(t, xe, ye, vx, vy, hanging)
-    assert traj.parallel_margin_rad.min() >= math.radians(5.0)
 
 
 def test_every_table_6_exercise_is_classified():
@@ -391,8 +392,9 @@ def test_jump_across_the_parallel_singularity_between_samples_is_refused(default
 
 def test_heel_below_the_floor_is_refused(default):
     t = np.array([0.0, 0.5, 1.0])
+    bed = dataclasses.replace(default, min_heel_y_m=-0.05)
     with pytest.raises(fb.FiveBarError) as exc:
-        fb.solve_trajectory(t, [0.45, 0.45, 0.45], [0.0, -0.06, 0.0], [0] * 3, [0] * 3, default)
+        fb.solve_trajectory(t, [0.45, 0.45, 0.45], [0.0, -0.06, 0.0], [0] * 3, [0] * 3, bed)
     assert exc.value.kind == "below_floor" and exc.value.time_s == 0.5
 
 

@@ -8,7 +8,6 @@ import pytest
 from gonioflow.joints import ANGLE_COLUMNS, JOINTS
 from gonioflow.synth import EXERCISES, synth_exercise
 from gonioflow.trajectories.limits import KinematicLimits
-from gonioflow.trajectories.posture import anatomical_to_robot_deg
 from gonioflow.trajectories.reference import ReferenceError, build_reference
 from gonioflow.trajectories.rom import RomLimits, RomViolationError
 
@@ -38,9 +37,10 @@ def test_exercises_inside_the_rom_follow_the_demonstration(ex):
     t, a = _angles_50hz(ex)
     ref = build_reference(t, a, posture=ex.posture)
     assert ref.verification["ok"] and _fd_within(ref.q_rad, KinematicLimits())
-    # the followed part is the demonstration mapped to robot joints (an independent mapping)
-    q_expected = np.radians(np.stack(anatomical_to_robot_deg(a[:, 0], a[:, 1], a[:, 2],
-                                                             backrest_deg=ex.backrest_deg), 1))
+    # the followed part is the demonstration mapped to robot joints, here by the formulas of
+    # domain.md section 3 written out (hip = q1 + 180 - b, knee = -q2, ankle = q3 - 90)
+    b = ex.backrest_deg
+    q_expected = np.radians(np.stack([a[:, 0] - (180 - b), -a[:, 1], a[:, 2] + 90], 1))
     got = ref.q_rad[slice(*_follow_rows(ref))]
     assert np.degrees(np.abs(got - q_expected[: got.shape[0]])).max() < 0.5
     # starts and ends at rest at the posture's neutral pose

@@ -84,11 +84,11 @@ is on the bed): the device stands beside the bed, not on it. Out of reach with i
 press of Table 6 (hip flexion to 101 deg) and the full example motion of a subject whose
 thigh + leg exceed about 0.86 m (L2 + L4 = 0.81 m).
 
-The sitting exercises (3-5, backrest 90) hang the heel 0.05..0.42 m below the thigh's level,
-i.e. below the bed the device is set up on; ``min_heel_y_m`` (default -0.05 m, 5 cm of slack for
-the stick-figure leg) refuses them. A set-up that lets the heel hang (a device beside a seat)
-must say so with a lower ``min_heel_y_m``; the default linkage then reaches them (25 deg or
-more from the parallel singularity).
+The sitting exercises (3-5, backrest 90) hang the heel 0.05..0.42 m below the thigh's level;
+the default linkage reaches them (25 deg or more from the parallel singularity), as a device
+set up beside a seat would. ``min_heel_y_m`` is the lowest heel height the set-up allows
+(default -1.0 m: no floor); a device set up on a bed says so with -0.05 (5 cm of slack for the
+stick-figure leg), and then refuses a heel below the bed, naming the time.
 
 The paper's remark that Q4 stays 0 through the example motion cannot hold with Table II: a
 constant Q4 keeps the heel at a fixed distance from Q2's axis, so that axis would be the hip,
@@ -120,7 +120,7 @@ TABLE_II_LENGTHS_M = (0.6119, 0.4679, 0.6119, 0.3419)
 PAPER_THIGH_M = 0.458
 PAPER_LEG_M = 0.386
 #: The lowest heel height allowed by default, relative to the heel at rest (metres).
-DEFAULT_MIN_HEEL_Y_M = -0.05
+DEFAULT_MIN_HEEL_Y_M = -1.0  # no floor by default: a set-up on a bed says -0.05 (see above)
 #: Default refusal thresholds.
 DEFAULT_MIN_MARGIN_M = 0.01
 DEFAULT_MIN_PARALLEL_DEG = 5.0

@@ -99,6 +99,12 @@ def _ruckig(dt_s: float, limits: KinematicLimits):
     return otg, inp
 
 
+def _first_line(exc: Exception) -> str:
+    """Ruckig's messages carry a dump of its input: keep the first meaningful line."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    return lines[0] if lines else type(exc).__name__
+
+
 def state_to_state(p0: np.ndarray, p1: np.ndarray, *, dt_s: float,
                    limits: KinematicLimits) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Samples, every ``dt_s`` from 0 to the end, of the time-optimal move from rest to rest.
@@ -113,7 +119,7 @@ def state_to_state(p0: np.ndarray, p1: np.ndarray, *, dt_s: float,
     >>> q[-1].tolist(), float(np.abs(dq[[0, -1]]).max())
     ([1.0, 0.0, -0.5], 0.0)
     """
-    from ruckig import DurationDiscretization, Result, Trajectory
+    from ruckig import DurationDiscretization, Result, RuckigError, Trajectory
 
     otg, inp = _ruckig(dt_s, limits)
     inp.current_position = list(map(float, p0))
@@ -124,7 +130,10 @@ def state_to_state(p0: np.ndarray, p1: np.ndarray, *, dt_s: float,
     inp.target_acceleration = [0.0] * 3
     inp.duration_discretization = DurationDiscretization.Discrete
     traj = Trajectory(3)
-    result = otg.calculate(inp, traj)
+    try:
+        result = otg.calculate(inp, traj)
+    except (RuckigError, ValueError) as exc:  # invalid input, or a result code it cannot name
+        raise LimitError(f"ruckig could not plan the move ({_first_line(exc)})") from None
     if result not in (Result.Working, Result.Finished):
         raise LimitError(f"ruckig could not plan the move ({result})")
     n = int(round(traj.duration / dt_s))
@@ -216,8 +225,8 @@ def _follow_joint(q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, *, dt_s: float
         inp.target_position, inp.target_velocity, inp.target_acceleration = tq[k], tdq[k], tddq[k]
         try:
             result = otg.update(inp, out)
-        except RuckigError as exc:  # a target ruckig cannot accept
-            raise LimitError(f"ruckig refused the target ({str(exc).strip()})",
+        except (RuckigError, ValueError) as exc:  # a target ruckig cannot accept
+            raise LimitError(f"ruckig refused the target ({_first_line(exc)})",
                              time_s=(i + 1) * dt_s) from None
         if result not in ok:
             raise LimitError("ruckig failed", time_s=(i + 1) * dt_s)
@@ -231,7 +240,10 @@ def _follow_joint(q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, *, dt_s: float
     for _ in range(int(MAX_SETTLE_S / dt_s)):
         if abs(vel[-1]) < 1e-12 and abs(acc[-1]) < 1e-12 and abs(pos[-1] - q[-1]) < 1e-12:
             break
-        result = otg.update(inp, out)
+        try:
+            result = otg.update(inp, out)
+        except (RuckigError, ValueError) as exc:
+            raise LimitError(f"ruckig failed while settling ({_first_line(exc)})") from None
         if result not in ok:
             raise LimitError("ruckig failed while settling")
         pos.append(out.new_position[0])

@@ -43,6 +43,10 @@ DEFAULT_VELOCITY_RAD_S = 1.5
 DEFAULT_ACCELERATION_RAD_S2 = 6.0
 DEFAULT_JERK_RAD_S3 = 60.0
 KEYS = ("velocity_rad_s", "acceleration_rad_s2", "jerk_rad_s3")
+#: plausible ranges for a rehabilitation robot's joint: outside them a limit is a typo (or a
+#: unit mistake), and ruckig's numerics break down
+PLAUSIBLE = {"velocity_rad_s": (1e-3, 50.0), "acceleration_rad_s2": (1e-3, 5e3),
+             "jerk_rad_s3": (1e-3, 5e5)}
 
 
 @dataclass(frozen=True)
@@ -105,6 +109,10 @@ def parse_kinematic_limits(text: str, *, source: str,
                     or not math.isfinite(value) or value <= 0):
                 raise InputError(source, f"limits.{joint}.{key} must be a finite number > 0, "
                                  f"got {value!r}")
+            lo, hi = PLAUSIBLE[key]
+            if not lo <= value <= hi:
+                raise InputError(source, f"limits.{joint}.{key} = {value:g} is outside the "
+                                 f"plausible {lo:g}..{hi:g}")
             values[key][JOINTS.index(joint)] = float(value)
     return KinematicLimits(values["velocity_rad_s"], values["acceleration_rad_s2"],
                            values["jerk_rad_s3"], source=source if tables else base.source)

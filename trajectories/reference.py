@@ -50,7 +50,13 @@ from gonioflow.trajectories.posture import (
     anatomical_to_robot_deg,
     robot_to_anatomical_deg,
 )
-from gonioflow.trajectories.rom import RomLimits, apply_rom_policy, check_rom, table4_limits
+from gonioflow.trajectories.rom import (
+    RomLimits,
+    RomViolationError,
+    apply_rom_policy,
+    check_rom,
+    table4_limits,
+)
 
 RATE_HZ = 50.0
 #: Rest pose (robot joints, deg) of each posture: the Nukawa paper's postures.
@@ -60,6 +66,7 @@ NEUTRAL_Q_DEG = {
     "standing": (-90.0, 0.0, 90.0),
     "reclined": (0.0, 0.0, 90.0),
 }
+UNEVEN_FRACTION = 0.1  # a step this far (relative) from the median step is a gap
 INITIAL_MARGIN_DEG = 0.2  # clamp/scale aim this far inside the limits at first
 MAX_MARGIN_ATTEMPTS = 6
 DEVIATION_REPORT_DEG = 0.5  # spans where the limits made the reference deviate more than this
@@ -187,20 +194,30 @@ def build_reference(
     if t.size < 2 or t.size != a.shape[0] or not np.all(np.isfinite(a)):
         raise ReferenceError("need two or more finite samples, one time per row")
     steps = np.diff(t)
-    dt_in = float(np.median(steps))
-    uneven = np.flatnonzero(np.abs(steps - dt_in) > 1e-6 * max(dt_in, 1e-9) + 1e-9)
-    if dt_in <= 0 or uneven.size:
+    median = float(np.median(steps))
+    # times written to the microsecond or the millisecond jitter by their rounding; a gap (or a
+    # split recording) is a step far from the others
+    uneven = np.flatnonzero(np.abs(steps - median) > UNEVEN_FRACTION * max(median, 0.0))
+    if median <= 0 or uneven.size:
         at = float(t[uneven[0]]) if uneven.size else float(t[0])
         raise ReferenceError("time_s is not evenly spaced (a recording split at a gap?): a "
                              "reference needs one continuous recording", time_s=at)
+    dt_in = float((t[-1] - t[0]) / (t.size - 1))  # the rate, free of the times' rounding
 
-    # time scaling, then the robot's rate
+    # The range of motion is checked on the angles as given, in the input's own time base.
+    input_report = check_rom(t, a, rom_limits)
+    if rom_policy == "refuse" and not input_report.ok():
+        input_report.policy = "refuse"
+        raise RomViolationError(input_report)
+
+    # time scaling, the robot's rate, smoothing
     fs_in = speed / dt_in
     if abs(fs_in - rate_hz) < 1e-9 * rate_hz:
         t50, a50 = np.arange(a.shape[0]) / rate_hz, a
     else:
         t50, a50 = resample(a, fs_in_hz=fs_in, fs_out_hz=rate_hz)
     t50 = t50 + t[0] / speed
+    given50 = a50  # the demonstration at the robot's rate: what the deviation is measured from
     if smooth_cutoff_hz is not None:  # ruckig follows positions and their derivatives: smooth
         try:
             a50 = lowpass(a50, fs_hz=rate_hz, cutoff_hz=smooth_cutoff_hz)
@@ -226,9 +243,17 @@ def build_reference(
     # Clamp and scale aim inside the limits by a margin, widened until following the result
     # (whose accelerations and jerks are limited) no longer crosses them.
     margin_deg = 0.0 if rom_policy in ("refuse", "warn") else INITIAL_MARGIN_DEG
+    policy = "warn" if rom_policy == "refuse" else rom_policy  # refuse was decided above
+    position: dict = {"worst_excess_deg": 0.0}
     for _attempt in range(MAX_MARGIN_ATTEMPTS):
-        aim = _shrunk(rom_limits, margin_deg)
-        a50, rom_report = apply_rom_policy(t50, demonstrated, aim, rom_policy)
+        try:
+            aim = _shrunk(rom_limits, margin_deg)
+        except ValueError:
+            raise ReferenceError(f"{rom_policy} cannot keep the reference inside the range of "
+                                 f"motion with these limits: following it crosses them by "
+                                 f"{position['worst_excess_deg']:.2f} deg (lower the speed or "
+                                 "raise the velocity, acceleration or jerk limits)") from None
+        a50, done = apply_rom_policy(t50, demonstrated, aim, policy)
         q = np.radians(np.stack(anatomical_to_robot_deg(a50[:, 0], a50[:, 1], a50[:, 2],
                                                         backrest_deg=backrest), axis=1))
         dq, ddq, _ = derivatives(q, rate_hz, method="filtered", cutoff_hz=None)
@@ -240,26 +265,30 @@ def build_reference(
         if position["ok"] or rom_policy in ("refuse", "warn"):
             break
         margin_deg += 1.5 * position["worst_excess_deg"] + INITIAL_MARGIN_DEG
-    # the report is of the demonstration against the true limits, with what the policy did
-    done = rom_report
-    rom_report = check_rom(t50, demonstrated, rom_limits)
-    rom_report.policy, rom_report.policy_detail = done.policy, done.policy_detail
+    else:
+        raise ReferenceError(f"{rom_policy} cannot keep the reference inside the range of motion "
+                             f"with these limits: following it still crosses them by "
+                             f"{position['worst_excess_deg']:.2f} deg")
+    # the report: the angles as given, against the true limits; and what the policy did
+    rom_report = input_report
+    rom_report.policy, rom_report.policy_detail = rom_policy, done.policy_detail
 
     verification = verify_limits(jl.q_rad, dt_s=dt, limits=limits)
-    if rom_policy == "warn":  # the user accepted leaving the range of motion: report only
-        position["enforced"] = False
-        position["ok"] = True
+    if rom_policy == "warn":  # the user accepted leaving the range of motion: reported, not
+        position["enforced"] = False  # enforced; position["ok"] keeps the truth
     verification["position"] = position
     verification["at_rest_at_both_ends"] = bool(
         np.all(jl.dq_rad_s[[0, -1]] == 0) and np.all(jl.ddq_rad_s2[[0, -1]] == 0))
-    verification["ok"] = bool(verification["ok"] and position["ok"]
-                              and verification["at_rest_at_both_ends"])
+    verification["ok"] = bool(verification["ok"] and verification["at_rest_at_both_ends"]
+                              and (position["ok"] or not position["enforced"]))
     if not verification["ok"]:
         first = _first_failure(verification)
         raise ReferenceError(f"the limited reference fails its verification ({first[0]})",
                              time_s=first[1])
 
-    deviation = _deviation(jl, q, t0_s=jl.follow_slice.start * dt)
+    q_given = np.radians(np.stack(anatomical_to_robot_deg(given50[:, 0], given50[:, 1],
+                                                         given50[:, 2], backrest_deg=backrest), 1))
+    deviation = _deviation(jl, q_given, t0_s=jl.follow_slice.start * dt)
     sidecar = {
         "schema": "gonioflow.reference",
         "schema_version": 1,
@@ -341,7 +370,11 @@ def _first_failure(verification: dict) -> tuple[str, float | None]:
 
 
 def _deviation(jl: JerkLimited, q_target: np.ndarray, *, t0_s: float) -> dict:
-    """Per joint: max and RMS deviation (deg) of the followed part, and the spans beyond 0.5."""
+    """Per joint: max and RMS deviation (deg) of the followed part from the demonstration.
+
+    The demonstration is the given angles at the robot's rate, before smoothing and any
+    range-of-motion policy; spans beyond 0.5 deg are listed.
+    """
     got = jl.q_rad[jl.follow_slice]
     dev = np.degrees(got - q_target[: got.shape[0]])
     out: dict = {"threshold_deg": DEVIATION_REPORT_DEG}

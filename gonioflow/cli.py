@@ -199,10 +199,13 @@ def export_samples(rec: object, output: Path, *, units: str) -> None:
 def demo_cmd(output: Path) -> None:
     """Run the pipeline on the session bundled in data/ and say where the results are.
 
-    Today: every recording is read and summarized (<name>.summary.json); the calibration
-    recording is calibrated from its protocol (calibration.json); each exercise becomes 50 Hz
-    joint angles with derivatives (<name>_angles.csv) and a plot (<name>_angles.png).
-    References and replay join the demo as their stages land.
+    Every recording is read and summarized (<name>.summary.json); the calibration recording is
+    calibrated from its protocol (calibration.json); each exercise becomes 50 Hz joint angles
+    with derivatives (<name>_angles.csv) and a plot (<name>_angles.png), then a robot
+    reference (<name>_ref.csv and its sidecar <name>_ref.json) and the five-bar actuator
+    references (<name>_fivebar.csv) where the safety checks allow: a refusal is printed (the
+    Table 6 exercises 4 and 5 leave the range of motion; the leg press is out of the five-bar
+    device's reach). Replay joins the demo as its stage lands.
     """
     from gonioflow.angles_csv import format_angles_csv
     from gonioflow.atomic import write_bytes_atomic, write_text_atomic
@@ -243,13 +246,41 @@ def demo_cmd(output: Path) -> None:
             for name in result.frame.columns[1:4])
         click.echo(f"{path.name}: {len(result.frame)} rows at 50 Hz, "
                    f"{len(result.report['gaps_filled'])} gap(s) filled; deg: {ranges}")
+        _demo_reference(output, path.stem)
     write_text_atomic(output / "README.txt",
                       "gonioflow demo output, from the bundled synthetic session:\n"
                       "- calibration.json: the two-point calibration from the button events\n"
                       "- <exercise>_angles.csv / .png: calibrated, filtered 50 Hz angles\n"
+                      "- <exercise>_ref.csv / _ref.json: robot reference and its sidecar\n"
+                      "- <exercise>_fivebar.csv: five-bar knee device actuator references\n"
                       "- <recording>.summary.json: what each recording holds\n"
-                      "References and replay will add their outputs here.\n")
+                      "Replay will add its outputs here.\n")
     click.echo(f"demo output in {output.resolve()}")
+
+
+def _demo_reference(output: Path, stem: str) -> None:
+    """Reference (and five-bar actuator references) of one demo exercise, through the commands.
+
+    A refusal (the range of motion, a five-bar singularity) is reported and the demo goes on:
+    showing it is part of the demonstration.
+    """
+    from gonioflow.cli_fivebar import fivebar as fivebar_cmd
+    from gonioflow.cli_reference import reference as reference_cmd
+    from gonioflow.synth import exercise
+
+    ex = exercise(stem.split("_", 1)[1])
+    angles = output / f"{stem}_angles.csv"
+    ref = output / f"{stem}_ref.csv"
+    steps = [
+        (reference_cmd, [str(angles), "--posture", ex.posture, "-o", str(ref)], "reference"),
+        (fivebar_cmd, [str(ref), "-o", str(output / f"{stem}_fivebar.csv")], "five-bar"),
+    ]
+    for command, args, what in steps:
+        try:
+            command.main(args=args, prog_name=f"gonioflow {command.name}", standalone_mode=False)
+        except InputError as exc:
+            click.echo(f"  {what} refused: {exc.what}" + (f" ({exc.where})" if exc.where else ""))
+            return
 
 
 def bundled_session_dir() -> Path:

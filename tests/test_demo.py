@@ -35,3 +35,19 @@ def test_demo_writes_calibration_and_angles_that_match_the_truth(tmp_path, capsy
             err = angles[col].to_numpy()[keep] - np.interp(t[keep], truth["time_s"], truth[col])
             assert np.max(np.abs(err)) < 1.5, (stem, col)
         assert (out / f"{stem}_angles.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_demo_references_and_refusals(tmp_path, capsys):
+    out = tmp_path / "demo"
+    with pytest.raises(SystemExit):
+        main(["demo", "-o", str(out)])
+    text = capsys.readouterr().out
+    # exercises 4 and 5 take the ankle to 40 deg of dorsiflexion: refused, nothing written
+    for stem in ("04_resisted_quadriceps_extension", "05_resisted_hamstring_flexion"):
+        assert not (out / f"{stem}_ref.csv").exists()
+    assert text.count("reference refused: 2 range-of-motion violation(s)") == 2
+    for stem in ("01_straight_leg_raise", "03_assisted_knee_extension", "06_heel_slide"):
+        side = json.loads((out / f"{stem}_ref.json").read_text())
+        assert side["verification"]["ok"] and side["rom"]["violations"] == []
+        assert (out / f"{stem}_fivebar.csv").is_file()
+    assert "five-bar refused" in text  # the leg press is out of the device's reach

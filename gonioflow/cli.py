@@ -27,6 +27,7 @@ LAZY_COMMANDS = {
     "angles": "gonioflow.cli_angles:angles",
     "fivebar": "gonioflow.cli_fivebar:fivebar",
     "reference": "gonioflow.cli_reference:reference",
+    "validate-model": "gonioflow.cli_validate:validate_model",
 }
 
 

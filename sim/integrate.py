@@ -1,0 +1,225 @@
+"""Stepping the plant: a torque held constant over each controller period, fixed internal steps.
+
+The controller samples at ``Ts`` (0.02 s by default) and its torque is held until the next
+sample (a zero-order hold, as on the robot). Inside a period the plant is integrated with
+``substeps`` classical fourth-order Runge-Kutta steps of ``h = Ts / substeps``.
+
+How many: viscous friction makes the plant stiff. A friction mode decays at a rate up to
+``rate = max over postures of the largest eigenvalue of M(q)^-1 kfr`` (:func:`friction_rate`;
+138 1/s for Table 1's plant, but about 1,300-2,400 1/s for the plants of
+:meth:`~gonioflow.sim.model.NukawaModel.from_subject`, whose foot link from Table 3 is only
+4.25 % of height with the robot's 11 kg at its end). By default (:func:`substeps_for`)
+``h <= 5 ms`` and ``h * rate <= 0.75``, well inside RK4's stability interval (2.78) and accurate
+on the fast modes; Table 1's plant gets 4 steps per 0.02 s period, a subject's plant 35-66. An
+explicit ``substeps`` with ``h * rate > 2.5`` is refused as numerically unstable.
+
+Accuracy, as the tests measure it (Table 1 plant, 4 steps per period):
+
+- friction on, against ``scipy.integrate.solve_ivp`` (DOP853, rtol = atol = 1e-12): the leg
+  dropped from supine agrees within 1.1e-7 rad over 5 s, a hanging leg swung by torques that
+  change every period within 2.4e-6 rad (each jump excites the fast friction modes); at 32
+  steps per period both agree within 4e-10 rad, and the error falls as ``h^4``;
+- friction and torque off (a conservative triple pendulum, chaotic): total energy stays within
+  1e-4 of the largest kinetic energy reached over 10 s (4.6e-5 measured, from supine), and the
+  drift falls at least as ``h^4``.
+
+Examples
+--------
+>>> import numpy as np
+>>> from gonioflow.sim.model import NukawaModel
+>>> m = NukawaModel.table1()
+>>> q0 = np.radians([0.0, 0.0, 90.0])
+>>> q, dq = advance(m, q0, np.zeros(3), m.gravity(q0))      # held by exactly G(q0)
+>>> float(np.abs(q - q0).max()) < 1e-12
+True
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from gonioflow.sim import _kernel
+from gonioflow.sim.errors import SimInputError
+from gonioflow.sim.model import NukawaModel, _floats3, _state
+
+DEFAULT_TS_S = 0.02
+MAX_STEP_S = 0.005  # the longest internal step by default
+STIFF_STEP = 0.75  # default bound on h * friction_rate
+UNSTABLE_STEP = 2.5  # h * friction_rate beyond which an explicit substeps is refused
+_GRID = np.linspace(-math.pi, math.pi, 181)  # q2, q3 every 2 degrees (M does not depend on q1)
+_RATE_MARGIN = 1.05  # the grid's maximum, with room for the maximum between grid points
+
+
+@functools.lru_cache(maxsize=64)
+def _friction_rate(model: NukawaModel) -> float:
+    kfr = np.sqrt(np.asarray(model.kfr))
+    if not kfr.any():
+        return 0.0
+    q2, q3 = np.meshgrid(_GRID, _GRID)
+    q = np.stack([np.zeros(q2.size), q2.ravel(), q3.ravel()], -1)
+    sym = kfr[:, None] * np.linalg.inv(model.mass_matrix(q)) * kfr[None, :]
+    return float(np.linalg.eigvalsh(sym).max()) * _RATE_MARGIN
+
+
+def friction_rate(model: NukawaModel) -> float:
+    """The fastest decay rate viscous friction gives the plant, 1/s (over all postures).
+
+    The largest eigenvalue of ``M(q)^-1 diag(kfr)`` over ``q2, q3`` on a 2-degree grid, plus 5 %.
+
+    Examples
+    --------
+    >>> from gonioflow.sim.model import NukawaModel
+    >>> round(friction_rate(NukawaModel.table1()))
+    146
+    """
+    return _friction_rate(model)
+
+
+def substeps_for(model: NukawaModel, ts_s: float = 0.02) -> int:
+    """Runge-Kutta steps per period: ``h <= 5 ms`` and ``h * friction_rate(model) <= 0.75``.
+
+    Examples
+    --------
+    >>> from gonioflow.sim.model import NukawaModel
+    >>> substeps_for(NukawaModel.table1()), substeps_for(NukawaModel.table1(), 0.002)
+    (4, 1)
+    """
+    ts, _ = check_period(ts_s, 1)
+    return max(1, math.ceil(ts / MAX_STEP_S - 1e-9),
+               math.ceil(ts * friction_rate(model) / STIFF_STEP - 1e-9))
+
+
+def resolve_substeps(model: NukawaModel, ts_s: float, substeps: int | None) -> int:
+    """``substeps``, or :func:`substeps_for` if None; refused if numerically unstable.
+
+    Examples
+    --------
+    >>> from gonioflow.sim.model import NukawaModel
+    >>> resolve_substeps(NukawaModel.table1(), 0.02, 1)
+    Traceback (most recent call last):
+    ...
+    gonioflow.sim.errors.SimInputError: 1 Runge-Kutta steps per 0.02 s period ... at least 2 ...
+    """
+    if substeps is None:
+        return substeps_for(model, ts_s)
+    ts, n = check_period(ts_s, substeps)
+    z = ts / n * friction_rate(model)
+    if z > UNSTABLE_STEP:
+        need = math.ceil(ts * friction_rate(model) / UNSTABLE_STEP - 1e-9)
+        raise SimInputError(f"{n} Runge-Kutta steps per {ts:g} s period are numerically "
+                            f"unstable for this plant (h * friction rate = {z:.2g} > "
+                            f"{UNSTABLE_STEP:g}); use at least {need} (default "
+                            f"{substeps_for(model, ts)})")
+    return n
+
+
+def check_period(ts_s: float, substeps: int) -> tuple[float, int]:
+    """``(ts_s, substeps)`` validated: a finite period > 0 s and a whole number of steps >= 1.
+
+    Examples
+    --------
+    >>> check_period(0.02, 4)
+    (0.02, 4)
+    >>> check_period(0.02, 0)
+    Traceback (most recent call last):
+    ...
+    gonioflow.sim.errors.SimInputError: substeps must be a whole number >= 1, got 0
+    """
+    try:
+        ts = float(ts_s)
+    except (TypeError, ValueError):
+        raise SimInputError(f"the period must be a number of seconds, got {ts_s!r}") from None
+    if not (math.isfinite(ts) and ts > 0):
+        raise SimInputError(f"the period must be finite and > 0 s, got {ts:g}")
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+        raise SimInputError(f"substeps must be a whole number >= 1, got {substeps!r}")
+    return ts, int(substeps)
+
+
+def advance(model: NukawaModel, q, dq, tau, *, dt_s: float = DEFAULT_TS_S,
+            substeps: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The plant's state after ``dt_s`` under the torque ``tau`` held constant.
+
+    Parameters
+    ----------
+    model : NukawaModel
+        The plant.
+    q, dq : array-like (3,)
+        Joint angles (rad) and velocities (rad/s) at the start.
+    tau : array-like (3,)
+        Motor torques (N m), applied as given for the whole interval.
+    dt_s : float
+        Length of the interval (the controller period), s.
+    substeps : int, optional
+        Runge-Kutta steps inside the interval; default :func:`substeps_for` the plant.
+
+    Returns
+    -------
+    (q, dq) : two ndarrays (3,)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gonioflow.sim.model import NukawaModel
+    >>> q, dq = advance(NukawaModel.table1(), np.radians([0.0, 0.0, 90.0]), np.zeros(3),
+    ...                 np.zeros(3))
+    >>> bool(dq[0] < 0)           # unheld, the hip starts to fall
+    True
+    """
+    dt, _ = check_period(dt_s, 1)
+    n = resolve_substeps(model, dt, substeps)
+    s = _kernel.advance(model._k, *_floats3(q, "q"), *_floats3(dq, "dq"), *_floats3(tau, "tau"),
+                        dt / n, n)
+    return np.array(s[:3]), np.array(s[3:])
+
+
+def run_open_loop(model: NukawaModel, q0, dq0, torques, *, ts_s: float = DEFAULT_TS_S,
+                  substeps: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """States under a sequence of torques, each held for one period.
+
+    Parameters
+    ----------
+    model : NukawaModel
+        The plant.
+    q0, dq0 : array-like (3,)
+        Initial joint angles (rad) and velocities (rad/s).
+    torques : array-like (N, 3)
+        Row ``k`` is applied over ``[k Ts, (k+1) Ts)``, N m.
+    ts_s, substeps : float, int
+        Period, and Runge-Kutta steps per period (default :func:`substeps_for` the plant).
+
+    Returns
+    -------
+    (q, dq) : two ndarrays (N + 1, 3)
+        The states at ``t = 0, Ts, ..., N Ts``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gonioflow.sim.model import NukawaModel
+    >>> m = NukawaModel.table1()
+    >>> q, dq = run_open_loop(m, np.radians([-90.0, 0.0, 0.0]), np.zeros(3), np.zeros((50, 3)))
+    >>> q.shape, bool(np.abs(q - q[0]).max() < 1e-12)   # hanging straight down: at rest
+    ((51, 3), True)
+    """
+    ts, _ = check_period(ts_s, 1)
+    n = resolve_substeps(model, ts, substeps)
+    q0 = _floats3(q0, "q0")
+    dq0 = _floats3(dq0, "dq0")
+    torques = _state(torques, "torques")
+    if torques.ndim != 2:
+        raise SimInputError(f"torques must have shape (N, 3), got {torques.shape}")
+    k = model._k
+    h = ts / n
+    s = (*q0, *dq0)
+    out = [s]
+    append = out.append
+    adv = _kernel.advance
+    for t1, t2, t3 in torques.tolist():
+        s = adv(k, *s, t1, t2, t3, h, n)
+        append(s)
+    arr = np.array(out)
+    return arr[:, :3], arr[:, 3:]

@@ -1,0 +1,479 @@
+"""The Nukawa plant: a planar RRR leg with a point mass at the distal end of each link.
+
+Paper 000 (the Nukawa HIL paper), equations 2-19 and Table 1. Joints are the robot's relative
+angles, counter-clockwise positive, gravity along -y: ``q1`` the thigh from the horizontal,
+``q2`` the shank relative to the thigh, ``q3`` the foot relative to the shank (radians). Link
+``i`` has length ``L_i`` and carries the point mass ``m_i = m_ip + m_ie`` (subject segment plus
+robot link) at its distal end: the knee, the ankle and the foot's end. The plant is::
+
+    M(q) qdd + V(q, qd) + G(q) = tau + tau_f,     tau_f = -kfr * qd   (viscous friction)
+
+``M`` is equations 3-11 and ``G`` equations 16-19, as printed. ``V`` is equations 12-15 with the
+erratum of equation 13 fixed: its last term lost the factor ``m3*L1`` and a bracket when typeset
+and must read ``- m3*L1*(L2*sin(q2)*(q1p+q2p)^2 + L3*sin(q2+q3)*(q1p+q2p+q3p)^2)``; with that,
+``V`` is the Coriolis/centripetal vector of ``M`` (Christoffel symbols), which the tests check
+against an independent Lagrangian formulation (:mod:`gonioflow.sim.lagrange`).
+
+Parameters come from Table 1 as printed (:meth:`NukawaModel.table1`, a subject of 1.85 m and
+83 kg) or from a subject's height and mass through the segment tables (Table 2, De Leva: mass in
+percent of body mass; Table 3, Plagenhoef: length in percent of height) plus the robot's link
+masses (:meth:`NukawaModel.from_subject`). Table 1 does not follow from one column of Tables 2
+and 3 (its thigh and shank are the female values, its foot mass the male one, and its
+``L3 = 0.3278 m`` is not 4.25 % of 1.85 m), so it is a preset of its own.
+
+Every method takes numpy arrays in SI units (``q`` in rad, ``qd`` in rad/s, ``tau`` in N m),
+one state of shape ``(3,)`` or a batch of shape ``(..., 3)``, and returns numpy arrays.
+
+Examples
+--------
+>>> import numpy as np
+>>> m = NukawaModel.table1()
+>>> q = np.radians([0.0, 0.0, 90.0])            # supine: leg straight and horizontal
+>>> np.round(m.gravity(q), 3)                     # N m held by hip, knee, ankle
+array([371.724, 117.1  ,   0.   ])
+>>> bool(np.abs(m.forward_dynamics(q, np.zeros(3), m.gravity(q))).max() < 1e-12)
+True
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gonioflow.sim.errors import DesignRangeWarning, SimInputError
+
+# Table 1 of paper 000 (subject 1.85 m, 83 kg), exactly as printed
+TABLE1_LENGTHS_M = (0.4607, 0.4755, 0.3278)
+TABLE1_SUBJECT_MASSES_KG = (12.2674, 3.9923, 1.1371)
+ROBOT_LINK_MASSES_KG = (19.0, 9.0, 11.0)  # m1e, m2e, m3e: the robot's own links
+TABLE1_G = 9.8
+TABLE1_FRICTION = (40.0, 40.0, 40.0)  # kfr1..3, used as viscous: N m s/rad
+TABLE1_TORQUE_LIMITS_NM = (768.458, 371.377, 102.689)  # motor saturation
+TABLE1_KP = 150.0
+TABLE1_TD_S = 0.1
+
+# Table 2 (De Leva 1996): segment mass, percent of body mass (thigh, shank, foot)
+SEGMENT_MASS_PCT = {
+    "male": (14.16, 4.33, 1.37),
+    "female": (14.78, 4.81, 1.29),
+    "average": (14.47, 4.57, 1.33),
+}
+# Table 3 (Plagenhoef 1983): segment length, percent of height (thigh, shank, foot)
+SEGMENT_LENGTH_PCT = {
+    "male": (23.2, 24.7, 4.25),
+    "female": (24.9, 25.7, 4.25),
+    "average": (24.05, 25.2, 4.25),
+}
+DESIGN_HEIGHT_RANGE_M = (1.44, 1.85)
+DESIGN_MAX_MASS_KG = 85.0
+# beyond these the number is not a person in metres and kilograms (a unit slip, say 170 cm)
+PLAUSIBLE_MAX_HEIGHT_M = 3.0
+PLAUSIBLE_MAX_MASS_KG = 500.0
+
+
+def _triple(value, name: str) -> tuple[float, float, float]:
+    """Three finite-or-infinite floats, or a refusal naming the parameter."""
+    try:
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (3,))
+    except (TypeError, ValueError):
+        raise SimInputError(f"{name} must be three numbers (hip, knee, ankle), got {value!r}"
+                            ) from None
+    return (float(arr[0]), float(arr[1]), float(arr[2]))
+
+
+def _state(x, name: str) -> np.ndarray:
+    """A float array whose last axis has the three joints, all finite."""
+    try:
+        arr = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise SimInputError(f"{name} must be numbers, got {x!r}") from None
+    if arr.ndim == 0 or arr.shape[-1] != 3:
+        raise SimInputError(f"{name} must have shape (3,) or (..., 3), got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise SimInputError(f"{name} must be finite, got {arr.tolist()}")
+    return arr
+
+
+def _floats3(x, name: str) -> tuple[float, float, float]:
+    """One state of three finite floats (the fast path of :func:`_state` for one sample)."""
+    try:
+        a, b, c = x.tolist() if isinstance(x, np.ndarray) else x
+        a, b, c = float(a), float(b), float(c)
+    except (TypeError, ValueError):  # the slow path says what is wrong
+        arr = _state(x, name)
+        if arr.size != 3:
+            raise SimInputError(f"{name} must be three numbers (hip, knee, ankle), got "
+                                f"shape {arr.shape}") from None
+        a, b, c = arr.reshape(3).tolist()
+    if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+        raise SimInputError(f"{name} must be finite, got {[a, b, c]}")
+    return a, b, c
+
+
+@dataclass(frozen=True, eq=True)
+class NukawaModel:
+    """Parameters of the Nukawa plant, and its dynamics (equations 2-19, erratum fixed).
+
+    Parameters
+    ----------
+    lengths_m : three floats
+        ``L1, L2, L3``: thigh, shank and foot link lengths, m (each > 0).
+    subject_masses_kg : three floats
+        ``m1p, m2p, m3p``: the subject's thigh, shank and foot, kg (each >= 0).
+    robot_masses_kg : three floats
+        ``m1e, m2e, m3e``: the robot's links, kg (each >= 0). Each total mass must be > 0.
+    g : float
+        Gravity, m/s^2 (>= 0; Table 1: 9.8).
+    kfr : three floats
+        Viscous friction coefficient per joint, N m s/rad (>= 0; Table 1: 40).
+    torque_limits_nm : three floats
+        Motor saturation per joint, N m (> 0, ``inf`` for none); used by the controller.
+    source : str
+        Where the parameters came from (shown in reports).
+
+    Raises
+    ------
+    SimInputError
+        A parameter that is not three numbers, not finite, zero or negative where it cannot be.
+
+    Examples
+    --------
+    >>> m = NukawaModel((0.45, 0.45, 0.3), (12.0, 4.0, 1.0), (19.0, 9.0, 11.0))
+    >>> m.masses_kg
+    (31.0, 13.0, 12.0)
+    >>> NukawaModel((0.45, 0.0, 0.3), (12.0, 4.0, 1.0), (19.0, 9.0, 11.0))
+    Traceback (most recent call last):
+    ...
+    gonioflow.sim.errors.SimInputError: lengths_m must be finite and > 0 m, got (0.45, 0.0, 0.3)
+    """
+
+    lengths_m: tuple[float, float, float]
+    subject_masses_kg: tuple[float, float, float]
+    robot_masses_kg: tuple[float, float, float] = ROBOT_LINK_MASSES_KG
+    g: float = TABLE1_G
+    kfr: tuple[float, float, float] = TABLE1_FRICTION
+    torque_limits_nm: tuple[float, float, float] = TABLE1_TORQUE_LIMITS_NM
+    source: str = "custom"
+    _k: tuple = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        lengths = _triple(self.lengths_m, "lengths_m")
+        subject = _triple(self.subject_masses_kg, "subject_masses_kg")
+        robot = _triple(self.robot_masses_kg, "robot_masses_kg")
+        kfr = _triple(self.kfr, "kfr")
+        limits = _triple(self.torque_limits_nm, "torque_limits_nm")
+        if not all(math.isfinite(v) and v > 0 for v in lengths):
+            raise SimInputError(f"lengths_m must be finite and > 0 m, got {lengths}")
+        for name, vals in (("subject_masses_kg", subject), ("robot_masses_kg", robot)):
+            if not all(math.isfinite(v) and v >= 0 for v in vals):
+                raise SimInputError(f"{name} must be finite and >= 0 kg, got {vals}")
+        if not all(a + b > 0 for a, b in zip(subject, robot, strict=True)):
+            raise SimInputError("each link needs a mass > 0 (subject plus robot), got "
+                                f"{subject} + {robot}")
+        if not all(math.isfinite(v) and v >= 0 for v in kfr):
+            raise SimInputError(f"kfr must be finite and >= 0 N m s/rad, got {kfr}")
+        if not all(v > 0 and not math.isnan(v) for v in limits):
+            raise SimInputError(f"torque_limits_nm must be > 0 N m (inf for none), got {limits}")
+        try:
+            g = float(self.g)
+        except (TypeError, ValueError):
+            raise SimInputError(f"g must be a number, got {self.g!r}") from None
+        if not (math.isfinite(g) and g >= 0):
+            raise SimInputError(f"g must be finite and >= 0 m/s^2, got {g}")
+        for name, value in (("lengths_m", lengths), ("subject_masses_kg", subject),
+                            ("robot_masses_kg", robot), ("kfr", kfr),
+                            ("torque_limits_nm", limits), ("g", g),
+                            ("source", str(self.source))):
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "_k", _constants(self))
+
+    # ---------------------------------------------------------------- construction
+
+    @classmethod
+    def table1(cls) -> NukawaModel:
+        """The paper's Table 1 exactly as printed (a subject of 1.85 m and 83 kg).
+
+        Examples
+        --------
+        >>> m = NukawaModel.table1()
+        >>> m.lengths_m, m.subject_masses_kg, m.robot_masses_kg
+        ((0.4607, 0.4755, 0.3278), (12.2674, 3.9923, 1.1371), (19.0, 9.0, 11.0))
+        >>> m.g, m.kfr, m.torque_limits_nm
+        (9.8, (40.0, 40.0, 40.0), (768.458, 371.377, 102.689))
+        """
+        return cls(TABLE1_LENGTHS_M, TABLE1_SUBJECT_MASSES_KG, ROBOT_LINK_MASSES_KG,
+                   TABLE1_G, TABLE1_FRICTION, TABLE1_TORQUE_LIMITS_NM,
+                   source="Table 1 (subject 1.85 m, 83 kg)")
+
+    @classmethod
+    def from_subject(cls, *, height_m: float, mass_kg: float, sex: str = "average",
+                     robot_masses_kg=ROBOT_LINK_MASSES_KG, g: float = TABLE1_G,
+                     kfr=TABLE1_FRICTION,
+                     torque_limits_nm=TABLE1_TORQUE_LIMITS_NM) -> NukawaModel:
+        """Parameters for a subject: segment lengths (Table 3) and masses (Table 2) plus the robot.
+
+        ``L_i = height_m * length% / 100`` and ``m_ip = mass_kg * mass% / 100`` for thigh,
+        shank and foot, from the ``sex`` column (``"male"``, ``"female"`` or ``"average"``).
+        Note that Table 3's foot (4.25 % of height, 7.9 cm at 1.85 m) is far shorter than
+        Table 1's ``L3 = 0.3278 m``: the tables do not say what the robot's foot link is.
+
+        Warns
+        -----
+        DesignRangeWarning
+            Height outside 1.44-1.85 m or mass over 85 kg: the robot was not designed for it.
+
+        Raises
+        ------
+        SimInputError
+            Height or mass zero, negative, not finite or not a person in m and kg (height
+            3 m or more, mass 500 kg or more); an unknown ``sex``.
+
+        Examples
+        --------
+        >>> m = NukawaModel.from_subject(height_m=1.7, mass_kg=70, sex="female")
+        >>> [round(v, 6) for v in m.lengths_m]
+        [0.4233, 0.4369, 0.07225]
+        >>> [round(v, 6) for v in m.subject_masses_kg]
+        [10.346, 3.367, 0.903]
+        >>> import warnings
+        >>> with warnings.catch_warnings(record=True) as caught:
+        ...     warnings.simplefilter("always")
+        ...     _ = NukawaModel.from_subject(height_m=1.9, mass_kg=90)
+        >>> [w.category.__name__ for w in caught]
+        ['DesignRangeWarning', 'DesignRangeWarning']
+        """
+        key = str(sex).lower()
+        if key not in SEGMENT_MASS_PCT:
+            raise SimInputError(f"sex must be one of male, female, average, got {sex!r}")
+        height = _positive(height_m, "height_m", "m")
+        mass = _positive(mass_kg, "mass_kg", "kg")
+        if height >= PLAUSIBLE_MAX_HEIGHT_M:
+            raise SimInputError(f"height_m = {height:g} is not a person's height in metres "
+                                "(centimetres? 1.70 m is 1.7)")
+        if mass >= PLAUSIBLE_MAX_MASS_KG:
+            raise SimInputError(f"mass_kg = {mass:g} is not a person's mass in kilograms")
+        lo, hi = DESIGN_HEIGHT_RANGE_M
+        if not lo <= height <= hi:
+            warnings.warn(f"height {height:g} m is outside 1.44-1.85 m, the range the Nukawa "
+                          "robot was designed for", DesignRangeWarning, stacklevel=2)
+        if mass > DESIGN_MAX_MASS_KG:
+            warnings.warn(f"body mass {mass:g} kg is over 85 kg, the most the Nukawa robot was "
+                          "designed for", DesignRangeWarning, stacklevel=2)
+        lengths = tuple(height * p / 100.0 for p in SEGMENT_LENGTH_PCT[key])
+        masses = tuple(mass * p / 100.0 for p in SEGMENT_MASS_PCT[key])
+        return cls(lengths, masses, robot_masses_kg, g, kfr, torque_limits_nm,
+                   source=f"subject {height:g} m, {mass:g} kg, {key} (Tables 2 and 3)")
+
+    def scaled(self, *, mass: float = 1.0, length: float = 1.0) -> NukawaModel:
+        """A copy with every mass (subject and robot) and/or every length scaled.
+
+        For a controller whose model is off, e.g. ``mass=1.2`` for masses 20 % too large.
+
+        Examples
+        --------
+        >>> m = NukawaModel.table1().scaled(mass=1.2)
+        >>> [round(v, 4) for v in m.masses_kg]
+        [37.5209, 15.5908, 14.5645]
+        """
+        fm = _positive(mass, "mass", "(factor)")
+        fl = _positive(length, "length", "(factor)")
+        return NukawaModel(tuple(v * fl for v in self.lengths_m),
+                           tuple(v * fm for v in self.subject_masses_kg),
+                           tuple(v * fm for v in self.robot_masses_kg), self.g, self.kfr,
+                           self.torque_limits_nm,
+                           source=f"{self.source}, masses x{fm:g}, lengths x{fl:g}")
+
+    @property
+    def masses_kg(self) -> tuple[float, float, float]:
+        """Total point masses ``m_i = m_ip + m_ie`` at the knee, the ankle and the foot's end."""
+        a, b = self.subject_masses_kg, self.robot_masses_kg
+        return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+    def to_dict(self) -> dict:
+        """JSON-ready parameters.
+
+        Examples
+        --------
+        >>> sorted(NukawaModel.table1().to_dict())[:3]
+        ['g_m_s2', 'kfr_nms_per_rad', 'lengths_m']
+        """
+        return {"source": self.source, "lengths_m": list(self.lengths_m),
+                "subject_masses_kg": list(self.subject_masses_kg),
+                "robot_masses_kg": list(self.robot_masses_kg), "g_m_s2": self.g,
+                "kfr_nms_per_rad": list(self.kfr),
+                "torque_limits_nm": [v if math.isfinite(v) else None
+                                     for v in self.torque_limits_nm]}
+
+    # ---------------------------------------------------------------- dynamics (eqs 2-19)
+
+    def mass_matrix(self, q) -> np.ndarray:
+        """The mass matrix ``M(q)``, equations 3-11, shape ``(..., 3, 3)``, kg m^2.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> M = NukawaModel.table1().mass_matrix([0.0, 0.0, 0.0])
+        >>> round(float(M[2, 2]), 6), bool(np.allclose(M, M.T, rtol=1e-15))
+        (1.304166, True)
+        """
+        q = _state(q, "q")
+        L1, L2, L3 = self.lengths_m
+        m1, m2, m3 = self.masses_kg
+        q2, q3 = q[..., 1], q[..., 2]
+        c2, c3, c23 = np.cos(q2), np.cos(q3), np.cos(q2 + q3)
+        M11 = (m3 * L3 * (L1 * c23 + L2 * c3 + L3) + m2 * L2 * (L1 * c2 + L2)
+               + m3 * L2 * (L1 * c2 + L2 + L3 * c3) + m1 * L1 ** 2 + m2 * L1 * (L1 + L2 * c2)
+               + m3 * L1 * (L1 + L2 * c2 + L3 * c23))                                # (3)
+        M12 = (m3 * L3 * (L2 * c3 + L3) + m2 * L2 ** 2 + m3 * L2 * (L2 + L3 * c3)
+               + m2 * L1 * L2 * c2 + m3 * L1 * (L2 * c2 + L3 * c23))                # (4)
+        M13 = m3 * L3 ** 2 + m3 * L2 * L3 * c3 + m3 * L1 * L3 * c23                 # (5)
+        M21 = (m3 * L3 * (L1 * c23 + L2 * c3 + L3) + m2 * L2 * (L1 * c2 + L2)
+               + m3 * L2 * (L1 * c2 + L2 + L3 * c3))                                # (6)
+        M22 = m3 * L3 * (L2 * c3 + L3) + m2 * L2 ** 2 + m3 * L2 * (L2 + L3 * c3)    # (7)
+        M23 = m3 * L3 ** 2 + m3 * L2 * L3 * c3                                      # (8)
+        M31 = m3 * L3 * (L1 * c23 + L2 * c3 + L3)                                   # (9)
+        M32 = m3 * L3 * (L2 * c3 + L3)                                              # (10)
+        M33 = np.broadcast_to(m3 * L3 ** 2, c2.shape)                               # (11)
+        return np.stack([np.stack([M11, M12, M13], -1), np.stack([M21, M22, M23], -1),
+                         np.stack([M31, M32, M33], -1)], -2)
+
+    def coriolis(self, q, dq) -> np.ndarray:
+        """The Coriolis and centripetal vector ``V(q, qd)``, equations 12-15, N m.
+
+        Equation 13 with its erratum fixed (see the module docstring).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> m = NukawaModel.table1()
+        >>> np.round(m.coriolis([0.0, np.pi / 2, 0.0], [1.0, 0.0, 0.0]), 4)  # knee bent 90
+        array([0.    , 7.3378, 1.8329])
+        """
+        q = _state(q, "q")
+        dq = _state(dq, "dq")
+        L1, L2, L3 = self.lengths_m
+        m1, m2, m3 = self.masses_kg
+        q2, q3 = q[..., 1], q[..., 2]
+        q1p, q2p, q3p = dq[..., 0], dq[..., 1], dq[..., 2]
+        s2, s3, s23 = np.sin(q2), np.sin(q3), np.sin(q2 + q3)
+        V31 = m3 * L3 * (L1 * s23 * q1p ** 2 + L2 * s3 * (q1p + q2p) ** 2)          # (15)
+        V21 = (V31 + m2 * L1 * L2 * s2 * q1p ** 2
+               + m3 * L2 * (L1 * s2 * q1p ** 2 - L3 * s3 * (q1p + q2p + q3p) ** 2))  # (14)
+        V11 = (V21 - m2 * L1 * L2 * s2 * (q1p + q2p) ** 2
+               - m3 * L1 * (L2 * s2 * (q1p + q2p) ** 2
+                            + L3 * s23 * (q1p + q2p + q3p) ** 2))   # (13), erratum fixed
+        return np.stack([V11, V21, np.broadcast_to(V31, V11.shape)], -1)
+
+    def gravity(self, q) -> np.ndarray:
+        """The gravity vector ``G(q)``, equations 16-19, N m.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> np.round(NukawaModel.table1().gravity(np.radians([-90.0, 0.0, 90.0])), 3) + 0.0
+        array([38.99, 38.99, 38.99])
+        """
+        q = _state(q, "q")
+        L1, L2, L3 = self.lengths_m
+        m1, m2, m3 = self.masses_kg
+        q1, q2, q3 = q[..., 0], q[..., 1], q[..., 2]
+        c1, c12, c123 = np.cos(q1), np.cos(q1 + q2), np.cos(q1 + q2 + q3)
+        G31 = m3 * L3 * c123                                                        # (19)
+        G21 = m3 * L3 * c123 + m2 * L2 * c12 + m3 * L2 * c12                        # (18)
+        G11 = (m3 * L3 * c123 + m2 * L2 * c12 + m3 * L2 * c12 + m1 * L1 * c1
+               + m2 * L1 * c1 + m3 * L1 * c1)                                       # (17)
+        return self.g * np.stack([G11, G21, G31], -1)                               # (16)
+
+    def friction(self, dq) -> np.ndarray:
+        """The viscous friction torque on the joints, ``tau_f = -kfr * qd``, N m.
+
+        Examples
+        --------
+        >>> NukawaModel.table1().friction([1.0, 0.0, -0.5]).tolist()
+        [-40.0, -0.0, 20.0]
+        """
+        return -np.asarray(self.kfr) * _state(dq, "dq")
+
+    def forward_dynamics(self, q, dq, tau) -> np.ndarray:
+        """Joint accelerations of the plant under the motor torques ``tau``, friction included.
+
+        ``qdd = M(q)^-1 (tau - kfr*qd - V(q, qd) - G(q))``, rad/s^2. ``tau`` is applied as given
+        (saturation is the controller's: :mod:`gonioflow.sim.controller`).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> m = NukawaModel.table1()
+        >>> qdd = m.forward_dynamics(np.radians([0.0, 0.0, 90.0]), np.zeros(3), np.zeros(3))
+        >>> bool(qdd[0] < 0)          # unheld, the horizontal leg falls
+        True
+        """
+        q, dq, tau = _state(q, "q"), _state(dq, "dq"), _state(tau, "tau")
+        rhs = tau + self.friction(dq) - self.coriolis(q, dq) - self.gravity(q)
+        return np.linalg.solve(self.mass_matrix(q), rhs[..., None])[..., 0]
+
+    def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
+        """Motor torques that give the accelerations ``ddq``: ``M ddq + V + G + kfr*qd``, N m.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> m = NukawaModel.table1()
+        >>> q, dq, tau = np.array([0.3, -1.0, 1.2]), np.array([1.0, -2.0, 0.5]), np.ones(3)
+        >>> bool(np.allclose(m.inverse_dynamics(q, dq, m.forward_dynamics(q, dq, tau)), tau))
+        True
+        """
+        q, dq, ddq = _state(q, "q"), _state(dq, "dq"), _state(ddq, "ddq")
+        return ((self.mass_matrix(q) @ ddq[..., None])[..., 0] + self.coriolis(q, dq)
+                + self.gravity(q) - self.friction(dq))
+
+    def kinetic_energy(self, q, dq) -> np.ndarray:
+        """Kinetic energy ``qd^T M(q) qd / 2``, J.
+
+        Examples
+        --------
+        >>> float(NukawaModel.table1().kinetic_energy([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]))
+        0.652082...
+        """
+        q, dq = _state(q, "q"), _state(dq, "dq")
+        return 0.5 * np.einsum("...i,...ij,...j->...", dq, self.mass_matrix(q), dq)
+
+    def potential_energy(self, q) -> np.ndarray:
+        """Potential energy ``g * sum(m_i * y_i)`` of the point masses, J (0 at hip height).
+
+        Examples
+        --------
+        >>> import math
+        >>> round(float(NukawaModel.table1().potential_energy([math.pi / 2, 0.0, 0.0])), 3)
+        410.714
+        """
+        q = _state(q, "q")
+        L1, L2, L3 = self.lengths_m
+        m1, m2, m3 = self.masses_kg
+        a1 = q[..., 0]
+        a2 = a1 + q[..., 1]
+        a3 = a2 + q[..., 2]
+        y1 = L1 * np.sin(a1)
+        y2 = y1 + L2 * np.sin(a2)
+        y3 = y2 + L3 * np.sin(a3)
+        return self.g * (m1 * y1 + m2 * y2 + m3 * y3)
+
+
+def _positive(value, name: str, unit: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise SimInputError(f"{name} must be a number, got {value!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise SimInputError(f"{name} must be finite and > 0 {unit}, got {v:g}")
+    return v
+
+
+def _constants(model: NukawaModel) -> tuple:
+    """The constants of the fast float kernel (:mod:`gonioflow.sim._kernel`)."""
+    from gonioflow.sim._kernel import constants
+
+    return constants(model.lengths_m, model.masses_kg, model.g, model.kfr)

@@ -21,7 +21,7 @@ import re
 import numpy as np
 
 from gonioflow.errors import InputError
-from gonioflow.recording import Device, Event
+from gonioflow.recording import Device, Event, Recording
 
 INPUT_LINES = ("DI", "I1", "I2")
 
@@ -73,6 +73,29 @@ def recording_events(devices: list[Device]) -> list[Event]:
     """
     return sorted((e for dev in devices for e in digital_events(dev)),
                   key=lambda e: (e.time_s, e.device))
+
+
+def opensignals_recording(devices: list[Device], *, format: str, source: str, meta: dict,
+                          notes: list[str], header: dict) -> Recording:
+    """A Recording of OpenSignals devices, with their digital-input events.
+
+    Date and time come from ``meta`` (the first device's settings), as written.
+
+    Examples
+    --------
+    >>> dev = Device("a", "biosignalsplux", 1000.0, [], np.zeros((2, 0)), np.arange(2),
+    ...              digital={"DI": np.array([0, 1])})
+    >>> rec = opensignals_recording([dev], format="opensignals-txt", source="x.txt",
+    ...                             meta={"date": "2026-1-2", "time": 9}, notes=[], header={})
+    >>> rec.date, rec.time, len(rec.events)
+    ('2026-1-2', '9', 1)
+    """
+    def text(value: object) -> str | None:
+        return None if value is None else str(value)
+
+    return Recording(devices=devices, format=format, source=source, date=text(meta.get("date")),
+                     time=text(meta.get("time")), events=recording_events(devices), notes=notes,
+                     header=header)
 
 
 def parse_annotations(text: str, *, source: str) -> list[Event]:

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from gonioflow.errors import InputError
-from gonioflow.ingest.events import recording_events
+from gonioflow.ingest.events import opensignals_recording
 from gonioflow.ingest.nseq import CounterError, counter_bits, sample_index_from_nseq
 from gonioflow.ingest.opensignals_txt import SUPPORTED_ANALOG_RESOLUTIONS
 from gonioflow.recording import Channel, Device, Recording
@@ -128,18 +128,8 @@ def _parse(h5: Any, source: str) -> Recording:
     root = {str(k): _plain(v) for k, v in h5.attrs.items()}
     if root:
         header["/"] = root
-    first = devices[0].metadata
-    events = recording_events(devices)
-    return Recording(
-        devices=devices,
-        format="opensignals-h5",
-        source=source,
-        date=_str_or_none(first.get("date")),
-        time=_str_or_none(first.get("time")),
-        events=events,
-        notes=notes,
-        header=header,
-    )
+    return opensignals_recording(devices, format="opensignals-h5", source=source,
+                                 meta=devices[0].metadata, notes=notes, header=header)
 
 
 def _is_device_group(group: Any) -> bool:
@@ -414,7 +404,3 @@ def _int_or_none(value: Any) -> int | None:
     if isinstance(value, str) and value.strip().lstrip("-").isdigit():
         return int(value)
     return None
-
-
-def _str_or_none(value: object) -> str | None:
-    return None if value is None else str(value)

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gonioflow.errors import InputError
-from gonioflow.ingest.events import recording_events
+from gonioflow.ingest.events import opensignals_recording
 from gonioflow.ingest.nseq import CounterError, counter_bits, sample_index_from_nseq
 from gonioflow.recording import Channel, Device, Recording
 
@@ -104,22 +104,8 @@ def parse_opensignals_txt(
 
     values = _parse_rows(data, start, stop, n_cols, body_line, source)
     devices = [_device(lay, values, body_line, source) for lay in layouts]
-    first = layouts[0].meta
-    events = recording_events(devices)
-    return Recording(
-        devices=devices,
-        format="opensignals-txt",
-        source=source,
-        date=_str_or_none(first.get("date")),
-        time=_str_or_none(first.get("time")),
-        events=events,
-        notes=notes,
-        header=header,
-    )
-
-
-def _str_or_none(value: object) -> str | None:
-    return None if value is None else str(value)
+    return opensignals_recording(devices, format="opensignals-txt", source=source,
+                                 meta=layouts[0].meta, notes=notes, header=header)
 
 
 def _split_header(data: bytes, source: str) -> tuple[dict, int, int]:

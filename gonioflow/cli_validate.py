@@ -18,7 +18,9 @@ JOINT_NAMES = ("hip", "knee", "ankle")
 @click.option("-o", "--output", "out_dir", type=click.Path(path_type=Path),
               help="Folder for a plot per trial (<trial>.png: joint angles against time).")
 @click.option("--duration-s", type=float, default=10.0, show_default=True,
-              help="Length of each hold, s (at least one 0.02 s period, at most 3600).")
+              help="Length of each hold, s (at least one 0.02 s period, at most 3600; under "
+                   "about 0.3 s a falling leg has not fallen 10 deg yet, so B, D and E do not "
+                   "count as fallen and the command exits 1).")
 @click.option("--json", "as_json", is_flag=True, help="Print the table as JSON (stable keys).")
 def validate_model(out_dir: Path | None, duration_s: float, as_json: bool) -> None:
     """Run the eleven model-validation trials of the paper's Table 5 and compare.

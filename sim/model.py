@@ -70,6 +70,8 @@ SEGMENT_LENGTH_PCT = {
 DESIGN_HEIGHT_RANGE_M = (1.44, 1.85)
 DESIGN_MAX_MASS_KG = 85.0
 # beyond these the number is not a person in metres and kilograms (a unit slip, say 170 cm)
+PLAUSIBLE_MIN_HEIGHT_M = 0.5  # below: not a person (millimetres or a typo)
+PLAUSIBLE_MIN_MASS_KG = 10.0
 PLAUSIBLE_MAX_HEIGHT_M = 3.0
 PLAUSIBLE_MAX_MASS_KG = 500.0
 
@@ -250,6 +252,10 @@ class NukawaModel:
             raise SimInputError(f"sex must be one of male, female, average, got {sex!r}")
         height = _positive(height_m, "height_m", "m")
         mass = _positive(mass_kg, "mass_kg", "kg")
+        if height < PLAUSIBLE_MIN_HEIGHT_M or mass < PLAUSIBLE_MIN_MASS_KG:
+            raise SimInputError(f"height_m = {height:g}, mass_kg = {mass:g} is not a person "
+                                f"(at least {PLAUSIBLE_MIN_HEIGHT_M:g} m and "
+                                f"{PLAUSIBLE_MIN_MASS_KG:g} kg)")
         if height >= PLAUSIBLE_MAX_HEIGHT_M:
             raise SimInputError(f"height_m = {height:g} is not a person's height in metres "
                                 "(centimetres? 1.70 m is 1.7)")
@@ -463,6 +469,8 @@ class NukawaModel:
 
 
 def _positive(value, name: str, unit: str) -> float:
+    if isinstance(value, bool):
+        raise SimInputError(f"{name} must be a number, got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError):

@@ -268,3 +268,11 @@ def test_scaled_model():
     assert m.masses_kg == pytest.approx((37.52088, 15.59076, 14.56452))
     with pytest.raises(SimInputError):
         NukawaModel.table1().scaled(mass=0)
+
+
+@pytest.mark.parametrize("height, mass", [(0.01, 70.0), (1.7, 0.01), (True, 70.0)])
+def test_implausibly_small_subjects_are_refused(height, mass):
+    from gonioflow.sim.errors import SimInputError
+
+    with pytest.raises(SimInputError):
+        NukawaModel.from_subject(height_m=height, mass_kg=mass, sex="average")

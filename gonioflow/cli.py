@@ -28,6 +28,7 @@ LAZY_COMMANDS = {
     "fivebar": "gonioflow.cli_fivebar:fivebar",
     "reference": "gonioflow.cli_reference:reference",
     "validate-model": "gonioflow.cli_validate:validate_model",
+    "replay": "gonioflow.cli_replay:replay",
 }
 
 

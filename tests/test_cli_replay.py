@@ -1,0 +1,223 @@
+"""`gonioflow replay` on a reference made by `gonioflow reference`: outputs, stops, refusals."""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import json
+from html.parser import HTMLParser
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gonioflow.angles_csv import format_angles_csv
+from gonioflow.cli import main
+from gonioflow.joints import ANGLE_COLUMNS, JOINTS
+from gonioflow.synth import synth_exercise
+
+OUTPUTS = {"trace.csv", "scores.json", "report.html", "angles.png", "error.png", "torque.png",
+           "velocity.png"}
+TRACE = (["time_s"] + [f"q{k}_d_rad" for k in (1, 2, 3)] + [f"q{k}_rad" for k in (1, 2, 3)]
+         + [f"dq{k}_d_rad_s" for k in (1, 2, 3)] + [f"dq{k}_rad_s" for k in (1, 2, 3)]
+         + [f"tau{k}_nm" for k in (1, 2, 3)] + [f"sat{k}" for k in (1, 2, 3)]
+         + ["controller_time_s"])
+
+
+def run(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    out = capsys.readouterr()
+    return exc.value.code, out.out, out.err
+
+
+@pytest.fixture(scope="module")
+def ref_csv(tmp_path_factory):
+    d = tmp_path_factory.mktemp("ref")
+    s = synth_exercise("heel_slide", seed=2, repetitions=1)
+    t = np.arange(0, s.truth["time_s"].iloc[-1], 0.02)
+    frame = pd.DataFrame({"time_s": t} | {
+        ANGLE_COLUMNS[j]: np.interp(t, s.truth["time_s"], s.truth[ANGLE_COLUMNS[j]])
+        for j in JOINTS})
+    angles = d / "heel_slide.csv"
+    angles.write_text(format_angles_csv(frame))
+    out = d / "ref.csv"
+    with pytest.raises(SystemExit) as exc:
+        main(["reference", str(angles), "--posture", "reclined", "-o", str(out)])
+    assert exc.value.code == 0
+    return out
+
+
+class _Checker(HTMLParser):
+    VOID = {"meta", "img", "br", "hr", "link", "input"}
+
+    def __init__(self):
+        super().__init__()
+        self.stack, self.errors, self.images = [], [], []
+
+    def handle_starttag(self, tag, attrs):
+        if tag == "img":
+            self.images.append(dict(attrs)["src"])
+        if tag not in self.VOID:
+            self.stack.append(tag)
+
+    def handle_endtag(self, tag):
+        if not self.stack or self.stack.pop() != tag:
+            self.errors.append(tag)
+
+
+def test_writes_every_file_and_a_self_contained_report(ref_csv, tmp_path, capsys):
+    out = tmp_path / "replay"
+    code, text, err = run(["replay", str(ref_csv), "-o", str(out), "--friction-compensation"],
+                          capsys)
+    assert code == 0, err
+    assert {p.name for p in out.iterdir()} == OUTPUTS
+    ref = pd.read_csv(ref_csv)
+    trace = pd.read_csv(out / "trace.csv")
+    assert list(trace.columns) == TRACE and len(trace) == len(ref)
+    np.testing.assert_array_equal(trace["time_s"], ref["time_s"])
+    np.testing.assert_array_equal(trace[["q1_d_rad", "q2_d_rad", "q3_d_rad"]].to_numpy(),
+                                  ref[["q1_rad", "q2_rad", "q3_rad"]].to_numpy())
+    assert set(np.unique(trace[["sat1", "sat2", "sat3"]])) <= {0, 1}
+    s = json.loads((out / "scores.json").read_text())
+    assert s["completed"] is True and s["stop"] is None and s["ticks"] == len(ref)
+    # independent of the scores module: the knee's normalized ISE from the trace by hand
+    e = np.degrees(trace["q2_d_rad"] - trace["q2_rad"]).to_numpy()
+    t = trace["time_s"].to_numpy()
+    by_hand = np.sum((e[1:] ** 2 + e[:-1] ** 2) / 2 * np.diff(t)) / (t[-1] - t[0])
+    assert s["joints"]["knee"]["normalized_ise_deg2"] == pytest.approx(by_hand, rel=1e-12)
+    assert s["joints"]["knee"]["normalized_ise_deg2"] < 1.0
+    assert s["inputs"]["reference"]["sha256"] == hashlib.sha256(ref_csv.read_bytes()).hexdigest()
+    assert s["inputs"]["reference"]["provenance"]["input"] == "heel_slide.csv"
+    assert s["inputs"]["controller"]["friction_compensation"] is True
+    page = (out / "report.html").read_text()
+    checker = _Checker()
+    checker.feed(page)
+    assert checker.errors == [] and checker.stack == []
+    assert len(checker.images) == 4
+    for src in checker.images:
+        assert src.startswith("data:image/png;base64,")
+        assert base64.b64decode(src.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "Scores per joint" in page and "normalized ISE (deg^2)" in page
+    assert "Controller time per tick" in page and "heel_slide.csv" in page
+    assert "Completed" in page and "normalized ISE" in text
+
+
+def test_a_safety_stop_writes_the_evidence_and_exits_1(ref_csv, tmp_path, capsys):
+    out = tmp_path / "stopped"
+    code, text, err = run(["replay", str(ref_csv), "-o", str(out), "--path-tolerance-deg",
+                           "0.2"], capsys)
+    assert code == 1
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("stopped: ")
+    assert "tracking error" in lines[0] and "at t = " in lines[0]
+    assert {p.name for p in out.iterdir()} == OUTPUTS
+    s = json.loads((out / "scores.json").read_text())
+    assert s["completed"] is False and s["stop"]["reason"] == "tracking"
+    trace = pd.read_csv(out / "trace.csv")
+    assert len(trace) == s["stop"]["tick"] + 1 == s["ticks"] < s["reference_ticks"]
+    assert trace["time_s"].iloc[-1] == pytest.approx(s["stop"]["time_s"])
+    e = np.degrees(np.abs(trace[["q1_d_rad", "q2_d_rad", "q3_d_rad"]].to_numpy()
+                          - trace[["q1_rad", "q2_rad", "q3_rad"]].to_numpy())).max(axis=1)
+    assert e[-1] > 0.2 and np.all(e[:-1] <= 0.2)
+    assert "STOPPED" in (out / "report.html").read_text()
+
+
+def _refused(argv, out, capsys):
+    code, _, err = run(argv, capsys)
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    assert not out.exists() or not any(out.iterdir())
+    return lines[0]
+
+
+def test_missing_sidecar_is_refused(ref_csv, tmp_path, capsys):
+    lone = tmp_path / "lone.csv"
+    lone.write_bytes(ref_csv.read_bytes())
+    out = tmp_path / "o"
+    line = _refused(["replay", str(lone), "-o", str(out)], out, capsys)
+    assert "lone.json" in line and "sidecar" in line
+
+
+def _copy(ref_csv, tmp_path, text):
+    path = tmp_path / "r.csv"
+    path.write_text(text)
+    (tmp_path / "r.json").write_text(ref_csv.with_suffix(".json").read_text())
+    return path
+
+
+def test_bad_csvs_are_refused(ref_csv, tmp_path, capsys):
+    text = ref_csv.read_text()
+    out = tmp_path / "o"
+    missing = _copy(ref_csv, tmp_path, text.replace("ddq3_rad_s2", "other"))
+    assert "missing column(s) ddq3_rad_s2" in _refused(["replay", str(missing), "-o",
+                                                        str(out)], out, capsys)
+    lines = text.splitlines()
+    lines[3], lines[4] = lines[4], lines[3]
+    back = _copy(ref_csv, tmp_path, "\n".join(lines) + "\n")
+    assert "strictly increase" in _refused(["replay", str(back), "-o", str(out)], out, capsys)
+    frame = pd.read_csv(ref_csv)
+    frame["time_s"] = frame["time_s"] * 0.5
+    fast = _copy(ref_csv, tmp_path, frame.to_csv(index=False, float_format="%.17g"))
+    assert "0.02 s apart" in _refused(["replay", str(fast), "-o", str(out)], out, capsys)
+
+
+def test_a_sidecar_without_limits_is_refused(ref_csv, tmp_path, capsys):
+    path = _copy(ref_csv, tmp_path, ref_csv.read_text())
+    side = json.loads((tmp_path / "r.json").read_text())
+    del side["limits"]["position_rad"]["q2"]
+    (tmp_path / "r.json").write_text(json.dumps(side))
+    out = tmp_path / "o"
+    assert "position_rad.q2" in _refused(["replay", str(path), "-o", str(out)], out, capsys)
+    (tmp_path / "r.json").write_text("{not json")
+    assert "not JSON" in _refused(["replay", str(path), "-o", str(out)], out, capsys)
+
+
+@pytest.mark.parametrize("opts, word", [
+    (["--kp", "-1"], "--kp"), (["--td-s", "nan"], "--td-s"),
+    (["--path-tolerance-deg", "0"], "--path-tolerance-deg"),
+    (["--rom-margin-deg", "-2"], "--rom-margin-deg"),
+    (["--max-saturated-s", "inf"], "--max-saturated-s"),
+    (["--model-mass-error", "-1"], "--model-mass-error"),
+    (["--subject-height-m", "1.7"], "--subject-mass-kg"),
+    (["--sex", "female"], "--sex"),
+    (["--subject-height-m", "170", "--subject-mass-kg", "70"], "centimetres"),
+    (["--kp", "abc"], "--kp"),
+])
+def test_bad_options_are_refused_in_one_line(ref_csv, tmp_path, capsys, opts, word):
+    out = tmp_path / "o"
+    assert word in _refused(["replay", str(ref_csv), "-o", str(out), *opts], out, capsys)
+
+
+def test_output_that_is_a_file_is_refused(ref_csv, tmp_path, capsys):
+    out = tmp_path / "file"
+    out.write_text("x")
+    code, _, err = run(["replay", str(ref_csv), "-o", str(out)], capsys)
+    assert code == 2 and "exists and is not a folder" in err and out.read_text() == "x"
+
+
+def test_overwriting_the_input_is_refused(ref_csv, tmp_path, capsys):
+    d = tmp_path / "d"
+    d.mkdir()
+    trace = d / "trace.csv"
+    trace.write_bytes(ref_csv.read_bytes())
+    (d / "trace.json").write_text(ref_csv.with_suffix(".json").read_text())
+    code, _, err = run(["replay", str(trace), "-o", str(d)], capsys)
+    assert code == 2 and "refusing to overwrite" in err
+    assert trace.read_bytes() == ref_csv.read_bytes()
+
+
+def test_subject_plant_and_model_error_are_used_and_recorded(ref_csv, tmp_path, capsys):
+    out = tmp_path / "subject"
+    code, _, err = run(["replay", str(ref_csv), "-o", str(out), "--subject-height-m", "1.7",
+                        "--subject-mass-kg", "70", "--sex", "female", "--model-mass-error",
+                        "0.2", "--path-tolerance-deg", "90", "--max-saturated-s", "10"],
+                       capsys)
+    assert code == 0, err
+    s = json.loads((out / "scores.json").read_text())
+    plant, ctrl = s["inputs"]["plant"], s["inputs"]["controller"]["model"]
+    assert plant["lengths_m"] == pytest.approx([0.4233, 0.4369, 0.07225])
+    assert ctrl["subject_masses_kg"] == pytest.approx([1.2 * m for m in
+                                                       plant["subject_masses_kg"]])
+    assert plant["substeps_per_tick"] > 4

@@ -29,6 +29,7 @@ LAZY_COMMANDS = {
     "reference": "gonioflow.cli_reference:reference",
     "validate-model": "gonioflow.cli_validate:validate_model",
     "replay": "gonioflow.cli_replay:replay",
+    "plant": "gonioflow.cli_plant:plant",
 }
 
 

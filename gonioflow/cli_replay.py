@@ -50,11 +50,20 @@ MAX_MASS_ERROR = 9.0
               help="Stop when a joint leaves the sidecar's range of motion by more, deg.")
 @click.option("--max-saturated-s", type=float, default=0.2, show_default=True,
               help="Stop when a motor stays saturated longer than this, s.")
+@click.option("--plant", "plant_url", default=None, metavar="tcp://HOST:PORT",
+              help="Drive a plant server (gonioflow plant serve) over TCP instead of the "
+                   "in-process simulated robot (the default).")
+@click.option("--timeout-s", type=float, default=5.0, show_default=True,
+              help="With --plant: connect and read timeout, s.")
 def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
            subject_mass_kg: float | None, sex: str | None, model_mass_error: float,
            kp: float, td_s: float, friction_compensation: bool, path_tolerance_deg: float,
-           rom_margin_deg: float, max_saturated_s: float) -> None:
-    """Replay a Reference CSV in process against the simulated robot and score it.
+           rom_margin_deg: float, max_saturated_s: float, plant_url: str | None,
+           timeout_s: float) -> None:
+    """Replay a Reference CSV against the simulated robot and score it.
+
+    The plant runs in process by default, or in a plant server (`gonioflow plant serve`)
+    reached with --plant tcp://HOST:PORT; the trace is the same either way.
 
     The computed-torque controller runs at Ts = 0.02 s against the plant, which starts at the
     reference's first sample at rest, as fast as possible; a safety supervisor stops the
@@ -80,6 +89,8 @@ def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
     _finite("--rom-margin-deg", rom_margin_deg, low=0.0, strict=False)
     _finite("--max-saturated-s", max_saturated_s, low=0.0, strict=False)
     _finite("--model-mass-error", model_mass_error, low=-1.0)
+    _finite("--timeout-s", timeout_s, low=0.0)
+    plant_address = None if plant_url is None else _parse_plant_url(plant_url)
     if model_mass_error > MAX_MASS_ERROR:
         raise InputError("--model-mass-error", f"must be a fraction (0.2 for 20 %), at most "
                          f"{MAX_MASS_ERROR:g}, got {model_mass_error:g}")
@@ -154,9 +165,21 @@ def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
         click.echo(f"warning: {w.message}", err=True)
 
     # ---- run, score, write
-    plant = SimPlant(plant_model)
-    result = run_replay(t, q_d, dq_d, ddq_d, plant=plant, controller=controller,
-                        supervisor=supervisor)
+    if plant_address is None:
+        plant = SimPlant(plant_model)
+    else:
+        from gonioflow.replay.tcp import TcpPlant
+
+        plant = TcpPlant(*plant_address, height_m=subject_height_m, mass_kg=subject_mass_kg,
+                         sex=sex or "average", ts_s=ROBOT_TS_S, timeout_s=timeout_s)
+    try:
+        result = run_replay(t, q_d, dq_d, ddq_d, plant=plant, controller=controller,
+                            supervisor=supervisor)
+    except ConnectionError as exc:  # the TCP plant: refused, timed out, protocol error
+        raise InputError("--plant", str(exc)) from None
+    finally:
+        if plant_address is not None:
+            plant.close()
     doc = score(result, position_limits_rad=limits) if result.n_ticks >= 2 else None
     if doc is None:  # stopped at the very first tick: nothing to integrate
         raise InputError(src, f"the replay stopped at its first sample: "
@@ -172,7 +195,8 @@ def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
                       "schema": sidecar.get("schema"),
                       "schema_version": sidecar.get("schema_version"),
                       "provenance": sidecar.get("provenance")},
-        "plant": plant_model.to_dict() | {"substeps_per_tick": plant.substeps(ROBOT_TS_S)},
+        "plant": plant_model.to_dict() | {"substeps_per_tick": plant.substeps(ROBOT_TS_S),
+                                          "transport": plant_url or "in-process"},
         "controller": {"model": ctrl_model.to_dict(), "model_mass_error": model_mass_error,
                        "mode": controller.mode, "kp_per_s2": kp, "td_s": td_s,
                        "kd_per_s": kp * td_s, "ts_s": ROBOT_TS_S,
@@ -199,6 +223,23 @@ def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
     if result.stop is not None:
         click.echo(f"stopped: {result.stop.message}; outputs in {out_dir}", err=True)
         sys.exit(1)  # not click's Exit: under standalone_mode=False click would return 0
+
+
+def _parse_plant_url(url: str) -> tuple[str, int]:
+    """``tcp://HOST:PORT`` (``[::1]`` for IPv6) to ``(host, port)``, or a one-line refusal."""
+    from urllib.parse import urlsplit
+
+    bad = InputError("--plant", f"must be tcp://HOST:PORT (a plant server started with "
+                     f"gonioflow plant serve), got {url!r}")
+    try:
+        parts = urlsplit(url)
+        port = parts.port
+    except ValueError:
+        raise bad from None
+    if (parts.scheme != "tcp" or not parts.hostname or port is None or port == 0
+            or parts.path not in ("", "/") or parts.query or parts.fragment or parts.username):
+        raise bad
+    return parts.hostname, port
 
 
 def _get(doc: dict, *keys: str):

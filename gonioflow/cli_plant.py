@@ -1,0 +1,57 @@
+"""``gonioflow plant``: the simulated robot as a TCP server for ``gonioflow replay --plant``.
+
+``gonioflow plant serve`` prints one line ``listening on tcp://HOST:PORT`` once it listens,
+then serves clients one at a time (see docs/replay.md, "TCP protocol") until interrupted, or
+after one session with ``--once``. Only loopback addresses unless ``--allow-remote``.
+"""
+
+from __future__ import annotations
+
+import click
+
+from gonioflow.errors import InputError
+
+
+@click.group("plant")
+def plant() -> None:
+    """The simulated robot as a plant server (the controller connects over TCP)."""
+
+
+@plant.command("serve")
+@click.option("--host", default="127.0.0.1", show_default=True,
+              help="Address to listen on (loopback unless --allow-remote).")
+@click.option("--port", type=click.IntRange(0, 65535), default=0, show_default=True,
+              help="Port to listen on; 0 picks a free one (printed).")
+@click.option("--once", is_flag=True, help="Exit after one client's session.")
+@click.option("--allow-remote", is_flag=True,
+              help="Allow a --host that is not loopback (the plant is then reachable from "
+                   "other machines; the protocol has no authentication).")
+@click.option("--idle-timeout-s", type=click.FloatRange(0.0, min_open=True), default=30.0,
+              show_default=True, help="End a session whose client is silent this long.")
+def serve(host: str, port: int, once: bool, allow_remote: bool, idle_timeout_s: float) -> None:
+    """Serve the simulated plant over TCP for `gonioflow replay --plant tcp://HOST:PORT`.
+
+    Each client's HELLO says which plant to build (Table 1, or a subject's height, mass and
+    sex), Ts, and the initial state; then every tick it sends the torque and gets the state
+    back. One client at a time: another one that connects meanwhile is refused (busy).
+    """
+    from gonioflow.replay.tcp import is_loopback
+    from gonioflow.replay.tcp import serve as run_server
+
+    if not allow_remote and not is_loopback(host):
+        raise InputError("--host", f"{host} is not a loopback address: pass --allow-remote "
+                         "to listen on it (the protocol has no authentication)")
+
+    def ready(where: tuple[str, int]) -> None:
+        h, p = where
+        shown = f"[{h}]" if ":" in h else h
+        click.echo(f"listening on tcp://{shown}:{p}")
+
+    try:
+        run_server(host, port, max_sessions=1 if once else None, ready=ready,
+                   allow_remote=allow_remote, idle_timeout_s=idle_timeout_s)
+    except OSError as exc:
+        raise InputError("--host", f"cannot listen on {host}:{port} "
+                         f"({exc.strerror or exc})") from None
+    except KeyboardInterrupt:
+        click.echo("stopped", err=True)

@@ -225,9 +225,21 @@ def _follow_joint(q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, *, dt_s: float
         inp.target_position, inp.target_velocity, inp.target_acceleration = tq[k], tdq[k], tddq[k]
         try:
             result = otg.update(inp, out)
-        except (RuckigError, ValueError) as exc:  # a target ruckig cannot accept
-            raise LimitError(f"ruckig refused the target ({_first_line(exc)})",
-                             time_s=(i + 1) * dt_s) from None
+        except (RuckigError, ValueError):
+            # ruckig's solver can fail on a numerical corner case: keep the current state inside
+            # the limits (rounding), aim at the target position at rest for this one step
+            # (a state on the edge of |v| + a^2 / 2 jmax <= vmax trips it: step 1e-6 inside)
+            v = min(max(inp.current_velocity[0], -vmax), vmax)
+            room = max(vmax * (1 - 1e-6) - abs(v), 0.0)
+            a = min(max(inp.current_acceleration[0], -amax), amax)
+            a = float(np.sign(a)) * min(abs(a), (2.0 * jmax * room) ** 0.5)
+            inp.current_velocity, inp.current_acceleration = [v], [a]
+            inp.target_velocity, inp.target_acceleration = [0.0], [0.0]
+            try:
+                result = otg.update(inp, out)
+            except (RuckigError, ValueError) as exc:
+                raise LimitError(f"ruckig refused the target ({_first_line(exc)})",
+                                 time_s=(i + 1) * dt_s) from None
         if result not in ok:
             raise LimitError("ruckig failed", time_s=(i + 1) * dt_s)
         pos.append(out.new_position[0])

@@ -784,6 +784,9 @@ def apply_rom_policy(time_s: np.ndarray, angles_deg: np.ndarray, limits: RomLimi
                     f = float(np.nextafter(f, 0.0))
                     y = s + f * (x - s)
                 out[:, j] = y
+            # what is still past a limit is rounding (a denormal beyond 0, an ulp; f may even
+            # round to 1): hold it on the limit
+            out[:, j] = np.clip(out[:, j], lo, hi)
             factors[joint] = f
         report.policy_detail = {"scale_factor": factors}
     after = check_rom(t, out, limits)

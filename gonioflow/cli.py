@@ -30,6 +30,7 @@ LAZY_COMMANDS = {
     "validate-model": "gonioflow.cli_validate:validate_model",
     "replay": "gonioflow.cli_replay:replay",
     "plant": "gonioflow.cli_plant:plant",
+    "run": "gonioflow.cli_run:run",
 }
 
 
@@ -208,7 +209,9 @@ def demo_cmd(output: Path) -> None:
     reference (<name>_ref.csv and its sidecar <name>_ref.json) and the five-bar actuator
     references (<name>_fivebar.csv) where the safety checks allow: a refusal is printed (the
     Table 6 exercises 4 and 5 leave the range of motion; the leg press is out of the five-bar
-    device's reach). Replay joins the demo as its stage lands.
+    device's reach). Each reference is then replayed against the simulated robot with
+    --friction-compensation (<name>_replay/: trace, scores, plots, report.html). index.html
+    links every replay report and lists each stage's outcome.
     """
     from gonioflow.angles_csv import format_angles_csv
     from gonioflow.atomic import write_bytes_atomic, write_text_atomic
@@ -233,6 +236,9 @@ def demo_cmd(output: Path) -> None:
                                                   source=str(protocol_path)), sha256=rec.sha256)
     write_text_atomic(output / "calibration.summary.json", json.dumps(summarize(rec), indent=2))
     write_text_atomic(output / "calibration.json", json.dumps(cal.to_dict(), indent=2) + "\n")
+    click.echo("replay runs with --friction-compensation: the paper's control law without it "
+               "trails a moving reference and the default 10 deg path tolerance stops the run")
+    outcomes: dict[str, dict[str, tuple[str, str]]] = {}
     gains = ", ".join(f"{j} {jc.gain_counts_per_deg:.1f}" for j, jc in cal.joints.items())
     click.echo(f"{calibration.name}: {len(rec.events)} button events; gains (counts/deg): "
                f"{gains}" + (f"; {len(cal.warnings)} warning(s)" if cal.warnings else ""))
@@ -249,41 +255,101 @@ def demo_cmd(output: Path) -> None:
             for name in result.frame.columns[1:4])
         click.echo(f"{path.name}: {len(result.frame)} rows at 50 Hz, "
                    f"{len(result.report['gaps_filled'])} gap(s) filled; deg: {ranges}")
-        _demo_reference(output, path.stem)
+        outcomes[path.stem] = {"angles": ("written", f"{path.stem}_angles.csv")}
+        outcomes[path.stem] |= _demo_reference(output, path.stem)
+    index = output / "index.html"
+    write_text_atomic(index, _demo_index(outcomes))
     write_text_atomic(output / "README.txt",
                       "gonioflow demo output, from the bundled synthetic session:\n"
                       "- calibration.json: the two-point calibration from the button events\n"
                       "- <exercise>_angles.csv / .png: calibrated, filtered 50 Hz angles\n"
                       "- <exercise>_ref.csv / _ref.json: robot reference and its sidecar\n"
                       "- <exercise>_fivebar.csv: five-bar knee device actuator references\n"
+                      "- <exercise>_replay/: replay against the simulated robot (trace.csv, "
+                      "scores.json, plots, report.html)\n"
                       "- <recording>.summary.json: what each recording holds\n"
-                      "Replay will add its outputs here.\n")
+                      "- index.html: every exercise's stages and a link to its replay report\n")
+    click.echo(f"index of the reports: {index.resolve()}")
     click.echo(f"demo output in {output.resolve()}")
 
 
-def _demo_reference(output: Path, stem: str) -> None:
-    """Reference (and five-bar actuator references) of one demo exercise, through the commands.
+def _demo_reference(output: Path, stem: str) -> dict[str, tuple[str, str]]:
+    """Reference, five-bar actuator references and replay of one demo exercise, by the commands.
 
     A refusal (the range of motion, a five-bar singularity) is reported and the demo goes on:
-    showing it is part of the demonstration.
+    showing it is part of the demonstration. A reference refusal skips the later stages; a
+    five-bar refusal does not keep the reference from its replay. Returns each stage's outcome,
+    ``(status, detail)`` with status ``written``, ``refused``, ``stopped`` or ``not run``.
     """
     from gonioflow.cli_fivebar import fivebar as fivebar_cmd
     from gonioflow.cli_reference import reference as reference_cmd
+    from gonioflow.cli_replay import replay as replay_cmd
     from gonioflow.synth import exercise
 
     ex = exercise(stem.split("_", 1)[1])
     angles = output / f"{stem}_angles.csv"
     ref = output / f"{stem}_ref.csv"
+    replay_dir = output / f"{stem}_replay"
     steps = [
-        (reference_cmd, [str(angles), "--posture", ex.posture, "-o", str(ref)], "reference"),
-        (fivebar_cmd, [str(ref), "-o", str(output / f"{stem}_fivebar.csv")], "five-bar"),
+        (reference_cmd, [str(angles), "--posture", ex.posture, "-o", str(ref)], "reference",
+         ref.name),
+        (fivebar_cmd, [str(ref), "-o", str(output / f"{stem}_fivebar.csv")], "five-bar",
+         f"{stem}_fivebar.csv"),
+        (replay_cmd, [str(ref), "-o", str(replay_dir), "--friction-compensation"], "replay",
+         f"{replay_dir.name}/report.html"),
     ]
-    for command, args, what in steps:
+    outcomes: dict[str, tuple[str, str]] = {}
+    for command, args, what, written in steps:
+        if outcomes.get("reference", ("written",))[0] != "written":
+            outcomes[what] = ("not run", "no reference")
+            continue
         try:
             command.main(args=args, prog_name=f"gonioflow {command.name}", standalone_mode=False)
         except InputError as exc:
-            click.echo(f"  {what} refused: {exc.what}" + (f" ({exc.where})" if exc.where else ""))
-            return
+            reason = exc.what + (f" ({exc.where})" if exc.where else "")
+            click.echo(f"  {what} refused: {reason}")
+            outcomes[what] = ("refused", reason)
+            continue
+        except SystemExit as exc:  # replay's supervisor stop: exit 1, the outputs are written
+            if exc.code != 1:
+                raise
+            stop = json.loads((replay_dir / "scores.json").read_text(encoding="utf-8"))["stop"]
+            outcomes[what] = ("stopped", f"{stop['message']}; {written}")
+            continue
+        outcomes[what] = ("written", written)
+    return outcomes
+
+
+def _demo_index(outcomes: dict[str, dict[str, tuple[str, str]]]) -> str:
+    """The demo's index.html: a row per exercise, each stage's outcome, links to the reports."""
+    from html import escape
+
+    stages = ["angles", "reference", "five-bar", "replay"]
+    rows = []
+    for stem, stage_outcomes in outcomes.items():
+        cells = []
+        for stage in stages:
+            status, detail = stage_outcomes.get(stage, ("not run", ""))
+            if stage == "replay" and status in ("written", "stopped"):
+                link = f'<a href="{escape(stem)}_replay/report.html">report</a>'
+                text = f"{status}: {link}" + (f" ({escape(detail.split(';')[0])})"
+                                             if status == "stopped" else "")
+            elif status == "written":
+                text = f'written: <a href="{escape(detail)}">{escape(detail)}</a>'
+            else:
+                text = f"{escape(status)}: {escape(detail)}"
+            cells.append(f'<td class="{escape(status.replace(" ", "-"))}">{text}</td>')
+        rows.append(f"<tr><th>{escape(stem)}</th>{''.join(cells)}</tr>")
+    head = "".join(f"<th>{s}</th>" for s in ["exercise", *stages])
+    return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+            "<title>gonioflow demo</title>\n<style>body{font-family:sans-serif;margin:2em}"
+            "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:.3em .6em;"
+            "text-align:left;vertical-align:top}.refused,.stopped{background:#fde8e8}"
+            ".not-run{color:#888}</style>\n</head>\n<body>\n<h1>gonioflow demo</h1>\n"
+            "<p>The bundled synthetic session, from calibration to replay against the "
+            "simulated robot (with --friction-compensation). A refusal is a safety check "
+            "doing its job.</p>\n"
+            f"<table>\n<tr>{head}</tr>\n" + "\n".join(rows) + "\n</table>\n</body>\n</html>\n")
 
 
 def bundled_session_dir() -> Path:

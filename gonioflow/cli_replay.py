@@ -55,18 +55,22 @@ MAX_MASS_ERROR = 9.0
                    "in-process simulated robot (the default).")
 @click.option("--timeout-s", type=float, default=5.0, show_default=True,
               help="With --plant: connect and read timeout, s.")
+@click.option("--realtime", is_flag=True,
+              help="Pace the ticks to the wall clock at Ts; record lateness, jitter and "
+                   "deadline misses, and apply the safe action on a miss (docs/replay.md).")
 def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
            subject_mass_kg: float | None, sex: str | None, model_mass_error: float,
            kp: float, td_s: float, friction_compensation: bool, path_tolerance_deg: float,
            rom_margin_deg: float, max_saturated_s: float, plant_url: str | None,
-           timeout_s: float) -> None:
+           timeout_s: float, realtime: bool) -> None:
     """Replay a Reference CSV against the simulated robot and score it.
 
     The plant runs in process by default, or in a plant server (`gonioflow plant serve`)
     reached with --plant tcp://HOST:PORT; the trace is the same either way.
 
     The computed-torque controller runs at Ts = 0.02 s against the plant, which starts at the
-    reference's first sample at rest, as fast as possible; a safety supervisor stops the
+    reference's first sample at rest, as fast as possible (with --realtime: paced to the
+    wall clock, a missed deadline getting the safe action); a safety supervisor stops the
     replay (exit 1, outputs still written) when a joint leaves the range of motion plus a
     margin, the tracking error passes the path tolerance, or a motor stays saturated too
     long. Writes DIR/trace.csv, DIR/scores.json, DIR/{angles,error,torque,velocity}.png and
@@ -174,7 +178,7 @@ def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
                          sex=sex or "average", ts_s=ROBOT_TS_S, timeout_s=timeout_s)
     try:
         result = run_replay(t, q_d, dq_d, ddq_d, plant=plant, controller=controller,
-                            supervisor=supervisor)
+                            supervisor=supervisor, realtime=realtime)
     except ConnectionError as exc:  # the TCP plant: refused, timed out, protocol error
         raise InputError("--plant", str(exc)) from None
     finally:
@@ -203,6 +207,9 @@ def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
                        "friction_compensation": friction_compensation},
         "supervisor": supervisor.settings(),
     }
+    if realtime:
+        inputs["realtime"] = {"paced": True, "ts_s": ROBOT_TS_S,
+                              "safe_action": "last torque for one tick, then gravity hold"}
     doc = doc | {"inputs": inputs}
     pngs = plot_pngs(result)
     write_text_atomic(out_dir / "trace.csv", trace_csv(result))
@@ -219,6 +226,12 @@ def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
                + "; max |error| deg: " + ", ".join(f"{j} {v['max_abs_error_deg']:.2f}"
                                                    for j, v in joints.items())
                + f"; saturated ticks {doc['saturated_ticks_any_motor']}")
+    if realtime:
+        rt = doc["realtime"]
+        click.echo(f"realtime: lateness max {rt['lateness_s']['max'] * 1e3:.3f} ms, p99 "
+                   f"{rt['lateness_s']['p99'] * 1e3:.3f} ms, jitter {rt['jitter_s'] * 1e3:.3f} "
+                   f"ms; deadline misses {rt['deadline_misses']}; safe-action ticks "
+                   f"{rt['safe_action_ticks']}")
     click.echo(f"outputs in {out_dir}")
     if result.stop is not None:
         click.echo(f"stopped: {result.stop.message}; outputs in {out_dir}", err=True)

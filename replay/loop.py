@@ -12,7 +12,9 @@ When the supervisor stops the replay at tick ``k``, row ``k`` (the state that tr
 the torque the controller asked for) is the last one, and the plant is not advanced further:
 the result holds ticks ``0..k`` and :attr:`ReplayResult.stop` says why.
 
-As fast as possible: nothing waits for the wall clock here.
+As fast as possible by default: nothing waits for the wall clock. With ``realtime=True``
+the ticks are paced to the wall clock at ``Ts``, and a tick whose torque is not ready by its
+deadline gets a safe action instead (see :mod:`gonioflow.replay.realtime`).
 
 Examples
 --------
@@ -34,7 +36,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gonioflow.replay import realtime as _rt
 from gonioflow.replay.plant import Plant
+from gonioflow.replay.realtime import RealtimeLog
 from gonioflow.replay.supervisor import SafetyStop, Supervisor
 from gonioflow.sim.controller import ComputedTorqueController
 
@@ -71,6 +75,9 @@ class ReplayResult:
         How many ticks the whole reference has.
     stop : SafetyStop or None
         Why the supervisor stopped the replay, or None if it ran to the end.
+    realtime : RealtimeLog or None
+        Lateness, deadline misses and safe actions of a real-time replay; None when it ran
+        as fast as possible.
     """
 
     time_s: np.ndarray
@@ -85,6 +92,7 @@ class ReplayResult:
     torque_limits_nm: np.ndarray
     reference_ticks: int
     stop: SafetyStop | None
+    realtime: RealtimeLog | None = None
 
     @property
     def completed(self) -> bool:
@@ -103,8 +111,8 @@ class ReplayResult:
 
 
 def replay(time_s, q_d, dq_d, ddq_d, *, plant: Plant, controller: ComputedTorqueController,
-           supervisor: Supervisor | None = None) -> ReplayResult:
-    """Replay a reference through the controller against the plant, as fast as possible.
+           supervisor: Supervisor | None = None, realtime: bool = False) -> ReplayResult:
+    """Replay a reference through the controller against the plant.
 
     Parameters
     ----------
@@ -120,6 +128,10 @@ def replay(time_s, q_d, dq_d, ddq_d, *, plant: Plant, controller: ComputedTorque
     supervisor : Supervisor, optional
         The safety supervisor; default one with no range-of-motion limits and the default
         path tolerance and saturation time. It must be fresh (not stopped).
+    realtime : bool
+        False (default): as fast as possible. True: pace the ticks to the wall clock at
+        ``Ts``, measure lateness and deadline misses and apply the safe action on a miss
+        (:mod:`gonioflow.replay.realtime`); :attr:`ReplayResult.realtime` holds the log.
 
     Returns
     -------
@@ -149,6 +161,15 @@ def replay(time_s, q_d, dq_d, ddq_d, *, plant: Plant, controller: ComputedTorque
     sup = Supervisor(ts_s=ts) if supervisor is None else supervisor
     if sup.stopped:
         raise ReplayError("the supervisor has already stopped a replay: use a fresh one")
+    if realtime:
+        qs, dqs, taus, sats, times, stop, log = _rt._run(t, qd, vd, ad, plant=plant,
+                                                         controller=controller, sup=sup)
+        k = len(qs)
+        return ReplayResult(time_s=t[:k], q_d=qd[:k], dq_d=vd[:k], q=np.array(qs),
+                            dq=np.array(dqs), tau=np.array(taus),
+                            saturated=np.array(sats, dtype=bool), compute_s=np.array(times),
+                            ts_s=ts, torque_limits_nm=controller.torque_limits_nm.copy(),
+                            reference_ticks=t.size, stop=stop, realtime=log)
     n = t.size
     rows_q, rows_v, rows_d, rows_a = qd.tolist(), vd.tolist(), ad.tolist(), t.tolist()
     q, dq = plant.reset(rows_q[0], (0.0, 0.0, 0.0))

@@ -33,13 +33,17 @@ TRACE_COLUMNS = (
     + [f"tau{k}_nm" for k in (1, 2, 3)] + [f"sat{k}" for k in (1, 2, 3)]
     + ["controller_time_s"]
 )
+REALTIME_COLUMNS = ["lateness_s", "late", "safe_action"]  # appended for a real-time replay
 PLOTS = ("angles", "error", "torque", "velocity")
 
 
 def trace_csv(result: ReplayResult) -> str:
     """The trace as CSV text, one row per tick, at full precision (17 significant digits).
 
-    Columns as :data:`TRACE_COLUMNS`; ``sat1..3`` are 0 or 1.
+    Columns as :data:`TRACE_COLUMNS`; ``sat1..3`` are 0 or 1. A real-time replay adds
+    :data:`REALTIME_COLUMNS`: ``lateness_s`` (tick start minus its scheduled time), ``late``
+    (1: the deadline was missed) and ``safe_action`` (0 the controller's torque, 1 the last
+    torque held, 2 the gravity hold).
 
     Examples
     --------
@@ -56,9 +60,22 @@ def trace_csv(result: ReplayResult) -> str:
     r = result
     floats = np.column_stack([r.time_s, r.q_d, r.q, r.dq_d, r.dq, r.tau])
     sat = r.saturated.astype(int)
+    if r.realtime is not None:
+        return _trace_csv_realtime(r, floats, sat)
     lines = [",".join(TRACE_COLUMNS)]
     for row, s, c in zip(floats.tolist(), sat.tolist(), r.compute_s.tolist(), strict=True):
         lines.append(",".join([*(f"{v:.17g}" for v in row), *map(str, s), f"{c:.17g}"]))
+    return "\n".join(lines) + "\n"
+
+
+def _trace_csv_realtime(r: ReplayResult, floats: np.ndarray, sat: np.ndarray) -> str:
+    rt = r.realtime
+    lines = [",".join(TRACE_COLUMNS + REALTIME_COLUMNS)]
+    for row, s, c, lat, late, act in zip(floats.tolist(), sat.tolist(), r.compute_s.tolist(),
+                                         rt.lateness_s.tolist(), rt.late.tolist(),
+                                         rt.safe_action.tolist(), strict=True):
+        lines.append(",".join([*(f"{v:.17g}" for v in row), *map(str, s), f"{c:.17g}",
+                               f"{lat:.17g}", str(int(late)), str(int(act))]))
     return "\n".join(lines) + "\n"
 
 
@@ -228,6 +245,15 @@ def report_html(scores: dict, pngs: dict[str, bytes], *, title: str = "gonioflow
         "<h2>Controller time per tick</h2>",
         _table(["", "value"], [[k, v] for k, v in ct.items()]),
     ]
+    rt = scores.get("realtime")
+    if rt:
+        rows = [[k, v] for k, v in rt.items() if k not in ("lateness_s", "misses")]
+        rows += [[f"lateness_s {k}", v] for k, v in rt.get("lateness_s", {}).items()]
+        parts += ["<h2>Real time (paced at Ts)</h2>", _table(["", "value"], rows)]
+        if rt.get("misses"):
+            keys = list(rt["misses"][0])
+            parts += ["<h3>Deadline misses</h3>",
+                      _table(keys, [[m[k] for k in keys] for m in rt["misses"]])]
     for name, value in (inputs or {}).items():
         parts += [f"<h2>{esc(str(name))}</h2>", _table(["key", "value"], _flat("", value))]
     parts.append("<h2>Plots</h2>")

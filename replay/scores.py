@@ -243,6 +243,8 @@ def scores(result: ReplayResult, *, position_limits_rad=None) -> dict:
     >>> s = scores(r)
     >>> s["completed"], s["duration_s"], s["joints"]["hip"]["max_abs_error_deg"] < 1e-7
     (True, 1.0, True)
+    >>> "realtime" in s                     # only for a replay run with realtime=True
+    False
     """
     t = result.time_s
     if t.size < 2:
@@ -269,4 +271,4 @@ def scores(result: ReplayResult, *, position_limits_rad=None) -> dict:
         "joints": joints,
         "saturated_ticks_any_motor": int(np.count_nonzero(result.saturated.any(axis=1))),
         "controller_time": timing(result.compute_s, result.ts_s),
-    }
+    } | ({} if result.realtime is None else {"realtime": result.realtime.summary()})

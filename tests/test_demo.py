@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 
 import numpy as np
@@ -11,12 +13,20 @@ import pytest
 from gonioflow.cli import bundled_session_dir, main
 
 
-def test_demo_writes_calibration_and_angles_that_match_the_truth(tmp_path, capsys):
-    out = tmp_path / "demo"
-    with pytest.raises(SystemExit) as exc:
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    """The demo, run once for the module: its folder, exit code and printed output."""
+    out = tmp_path_factory.mktemp("d") / "demo"
+    buffer = io.StringIO()
+    with pytest.raises(SystemExit) as exc, contextlib.redirect_stdout(buffer):
         main(["demo", "-o", str(out)])
-    assert exc.value.code == 0
-    assert f"demo output in {out.resolve()}" in capsys.readouterr().out
+    return out, exc.value.code, buffer.getvalue()
+
+
+def test_demo_writes_calibration_and_angles_that_match_the_truth(demo):
+    out, code, text = demo
+    assert code == 0
+    assert f"demo output in {out.resolve()}" in text
     session = bundled_session_dir()
     truth_cal = json.loads((session / "calibration_truth.json").read_text())
     cal = json.loads((out / "calibration.json").read_text())
@@ -37,11 +47,8 @@ def test_demo_writes_calibration_and_angles_that_match_the_truth(tmp_path, capsy
         assert (out / f"{stem}_angles.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_demo_references_and_refusals(tmp_path, capsys):
-    out = tmp_path / "demo"
-    with pytest.raises(SystemExit):
-        main(["demo", "-o", str(out)])
-    text = capsys.readouterr().out
+def test_demo_references_and_refusals(demo):
+    out, _, text = demo
     # exercises 4 and 5 take the ankle to 40 deg of dorsiflexion: refused, nothing written
     for stem in ("04_resisted_quadriceps_extension", "05_resisted_hamstring_flexion"):
         assert not (out / f"{stem}_ref.csv").exists()
@@ -51,3 +58,25 @@ def test_demo_references_and_refusals(tmp_path, capsys):
         assert side["verification"]["ok"] and side["rom"]["violations"] == []
         assert (out / f"{stem}_fivebar.csv").is_file()
     assert "five-bar refused" in text  # the leg press is out of the device's reach
+
+
+def test_demo_replays_and_writes_an_index_linking_the_reports(demo):
+    import re
+
+    out, code, text = demo
+    assert code == 0
+    index = out / "index.html"
+    assert f"index of the reports: {index.resolve()}" in text
+    assert text.count("--friction-compensation") == 1
+    html = index.read_text()
+    assert html.startswith("<!DOCTYPE html>") and html.rstrip().endswith("</html>")
+    links = set(re.findall(r'href="([^"]+/report\.html)"', html))
+    written = {p.relative_to(out).as_posix() for p in out.glob("*_replay/report.html")}
+    assert links == written and len(written) == 4  # exercises 4 and 5 have no reference
+    for stem in ("04_resisted_quadriceps_extension", "05_resisted_hamstring_flexion"):
+        assert not (out / f"{stem}_replay").exists()
+    assert html.count("refused: 2 range-of-motion violation(s)") == 2
+    assert html.count("not run: no reference") == 4 and "refused: heel" in html
+    for link in links:
+        scores = json.loads((out / link).with_name("scores.json").read_text())
+        assert scores["completed"], link

@@ -211,7 +211,7 @@ def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
         inputs["realtime"] = {"paced": True, "ts_s": ROBOT_TS_S,
                               "safe_action": "last torque for one tick, then gravity hold"}
     doc = doc | {"inputs": inputs}
-    pngs = plot_pngs(result)
+    pngs = plot_pngs(result, lengths_m=plant_model.lengths_m)
     write_text_atomic(out_dir / "trace.csv", trace_csv(result))
     write_text_atomic(out_dir / "scores.json", json.dumps(doc, indent=2) + "\n")
     for name, png in pngs.items():

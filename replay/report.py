@@ -35,6 +35,7 @@ TRACE_COLUMNS = (
 )
 REALTIME_COLUMNS = ["lateness_s", "late", "safe_action"]  # appended for a real-time replay
 PLOTS = ("angles", "error", "torque", "velocity")
+LEG_PLOT = "leg"  # the stick figure, added by plot_pngs when given the plant's link lengths
 
 
 def trace_csv(result: ReplayResult) -> str:
@@ -79,11 +80,12 @@ def _trace_csv_realtime(r: ReplayResult, floats: np.ndarray, sat: np.ndarray) ->
     return "\n".join(lines) + "\n"
 
 
-def plot_pngs(result: ReplayResult) -> dict[str, bytes]:
+def plot_pngs(result: ReplayResult, *, lengths_m=None) -> dict[str, bytes]:
     """PNG bytes per plot, with a safety stop marked.
 
     ``angles`` (desired against actual per joint), ``error``, ``torque`` (with the
-    saturation lines) and ``velocity``.
+    saturation lines) and ``velocity``; with ``lengths_m`` (the plant model's thigh, shank
+    and foot lengths, m) also ``leg``, the stick figure of :func:`leg_png`.
 
     Examples
     --------
@@ -136,7 +138,109 @@ def plot_pngs(result: ReplayResult) -> dict[str, bytes]:
         fig.savefig(buf, format="png", dpi=80)
         plt.close(fig)
         out[name] = buf.getvalue()
+    if lengths_m is not None:
+        out[LEG_PLOT] = leg_png(result, lengths_m)
     return out
+
+
+def leg_points(q, lengths_m) -> np.ndarray:
+    """Hip, knee, ankle and foot end (m, hip at the origin) for robot joint angles ``q``.
+
+    The Nukawa convention (:mod:`gonioflow.sim.model`): ``q1`` the thigh from the
+    horizontal, ``q2`` the shank relative to the thigh, ``q3`` the foot relative to the
+    shank, radians, counter-clockwise positive; ``y`` up.
+
+    Parameters
+    ----------
+    q : array-like (..., 3)
+        Joint angles, rad.
+    lengths_m : three floats
+        Thigh, shank and foot lengths, m.
+
+    Returns
+    -------
+    ndarray (..., 4, 2)
+        ``x, y`` of the hip, knee, ankle and foot end.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> leg_points(np.radians([90.0, -90.0, 90.0]), (0.4, 0.4, 0.2)).round(6).tolist()
+    [[0.0, 0.0], [0.0, 0.4], [0.4, 0.4], [0.4, 0.6]]
+    """
+    q = np.asarray(q, dtype=float)
+    lengths = np.asarray(lengths_m, dtype=float)
+    a = np.cumsum(q, axis=-1)
+    seg = np.stack([lengths * np.cos(a), lengths * np.sin(a)], axis=-1)  # (..., 3, 2)
+    pts = np.cumsum(seg, axis=-2)
+    return np.concatenate([np.zeros(pts.shape[:-2] + (1, 2)), pts], axis=-2)
+
+
+def leg_png(result: ReplayResult, lengths_m, *, instants: int = 5) -> bytes:
+    """PNG of the leg as a stick figure at a few evenly spaced instants of a replay.
+
+    Thigh, shank and foot drawn from the hip, desired dashed and actual solid, one panel per
+    instant (the first and last ticks replayed included).
+
+    Parameters
+    ----------
+    result : ReplayResult
+        The replay.
+    lengths_m : three floats
+        The plant model's thigh, shank and foot lengths, m (``NukawaModel.lengths_m``).
+    instants : int
+        How many instants (at most the ticks replayed).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gonioflow.sim import ComputedTorqueController, NukawaModel
+    >>> from gonioflow.replay import SimPlant, replay
+    >>> m = NukawaModel.table1()
+    >>> q = np.tile(np.radians([0.0, 0.0, 90.0]), (11, 1))
+    >>> r = replay(np.arange(11) * 0.02, q, 0 * q, 0 * q, plant=SimPlant(m),
+    ...            controller=ComputedTorqueController(m))
+    >>> leg_png(r, m.lengths_m)[:8] == b"\\x89PNG\\r\\n\\x1a\\n"
+    True
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    r = result
+    n = len(r.time_s)
+    if n == 0:
+        raise ValueError("no ticks replayed: nothing to draw")
+    count = max(1, min(int(instants), n))
+    ticks = np.unique(np.round(np.linspace(0, n - 1, count)).astype(int))
+    desired, actual = leg_points(r.q_d[ticks], lengths_m), leg_points(r.q[ticks], lengths_m)
+    both = np.concatenate([desired, actual]).reshape(-1, 2)
+    pad = 0.05 * float(np.sum(lengths_m))
+    lo, hi = both.min(axis=0) - pad, both.max(axis=0) + pad
+    fig, axes = plt.subplots(1, len(ticks), figsize=(2.4 * len(ticks) + 1, 3.4), squeeze=False)
+    for ax, k, d, a in zip(axes[0], ticks, desired, actual, strict=True):
+        ax.plot(d[:, 0], d[:, 1], "--o", color="tab:blue", lw=1.2, ms=3, label="desired")
+        ax.plot(a[:, 0], a[:, 1], "-o", color="tab:red", lw=1.6, ms=3, label="actual")
+        ax.plot([0], [0], "ks", ms=5)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal")
+        ax.set_title(f"t = {r.time_s[k]:.2f} s", fontsize=9)
+        ax.set_xlabel("x (m)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("y (m)", fontsize=8)
+    axes[0][0].legend(fontsize=7, loc="best")
+    title = "leg (hip at the origin)"
+    if r.stop is not None:
+        title += f" (stopped: {r.stop.reason})"
+    fig.suptitle(title)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80)
+    plt.close(fig)
+    return buf.getvalue()
 
 
 def _torque(ax, t, r, j):

@@ -17,7 +17,7 @@ from gonioflow.joints import ANGLE_COLUMNS, JOINTS
 from gonioflow.synth import synth_exercise
 
 OUTPUTS = {"trace.csv", "scores.json", "report.html", "angles.png", "error.png", "torque.png",
-           "velocity.png"}
+           "velocity.png", "leg.png"}
 TRACE = (["time_s"] + [f"q{k}_d_rad" for k in (1, 2, 3)] + [f"q{k}_rad" for k in (1, 2, 3)]
          + [f"dq{k}_d_rad_s" for k in (1, 2, 3)] + [f"dq{k}_rad_s" for k in (1, 2, 3)]
          + [f"tau{k}_nm" for k in (1, 2, 3)] + [f"sat{k}" for k in (1, 2, 3)]
@@ -94,7 +94,7 @@ def test_writes_every_file_and_a_self_contained_report(ref_csv, tmp_path, capsys
     checker = _Checker()
     checker.feed(page)
     assert checker.errors == [] and checker.stack == []
-    assert len(checker.images) == 4
+    assert len(checker.images) == 5  # four time plots and the stick figure
     for src in checker.images:
         assert src.startswith("data:image/png;base64,")
         assert base64.b64decode(src.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"

@@ -41,3 +41,32 @@ def plux_header(name: str = "00:07:80:00:00:01", labels: tuple[str, ...] = ("CH1
         "position": position, "sampling rate": rate, "label": list(labels),
         "resolution": [resolution] * n, "date": "2026-1-2", "special": [{}] * n,
     }
+
+
+def truth_angles_frame(slug: str, *, seed: int = 2, repetitions: int = 1, rate_hz: float = 50.0):
+    """An Angles table from a synth exercise's ground truth, resampled to ``rate_hz``."""
+    import numpy as np
+    import pandas as pd
+
+    from gonioflow.joints import ANGLE_COLUMNS, JOINTS
+    from gonioflow.synth import synth_exercise
+
+    s = synth_exercise(slug, seed=seed, repetitions=repetitions)
+    t = np.arange(0, s.truth["time_s"].iloc[-1], 1 / rate_hz)
+    return pd.DataFrame({"time_s": t} | {
+        ANGLE_COLUMNS[j]: np.interp(t, s.truth["time_s"], s.truth[ANGLE_COLUMNS[j]])
+        for j in JOINTS})
+
+
+def heel_slide_reference_csv(folder: Path) -> Path:
+    """``gonioflow reference`` of the synth heel slide, written into ``folder``; its path."""
+    from gonioflow.angles_csv import format_angles_csv
+    from gonioflow.cli import main
+
+    angles = folder / "heel_slide.csv"
+    angles.write_text(format_angles_csv(truth_angles_frame("heel_slide")))
+    out = folder / "ref.csv"
+    with pytest.raises(SystemExit) as exc:
+        main(["reference", str(angles), "--posture", "reclined", "-o", str(out)])
+    assert exc.value.code == 0
+    return out

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import truth_angles_frame
 
 from gonioflow.angles_csv import format_angles_csv
 from gonioflow.cli import main
@@ -22,13 +23,8 @@ def run(argv, capsys):
 
 
 def _angles_csv(tmp_path, slug, name=None):
-    s = synth_exercise(slug, seed=2, repetitions=1)
-    t = np.arange(0, s.truth["time_s"].iloc[-1], 0.02)
-    frame = pd.DataFrame({"time_s": t} | {
-        ANGLE_COLUMNS[j]: np.interp(t, s.truth["time_s"], s.truth[ANGLE_COLUMNS[j]])
-        for j in JOINTS})
     path = tmp_path / (name or f"{slug}.csv")
-    path.write_text(format_angles_csv(frame))
+    path.write_text(format_angles_csv(truth_angles_frame(slug)))
     return path
 
 

@@ -10,11 +10,9 @@ from html.parser import HTMLParser
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import heel_slide_reference_csv
 
-from gonioflow.angles_csv import format_angles_csv
 from gonioflow.cli import main
-from gonioflow.joints import ANGLE_COLUMNS, JOINTS
-from gonioflow.synth import synth_exercise
 
 OUTPUTS = {"trace.csv", "scores.json", "report.html", "angles.png", "error.png", "torque.png",
            "velocity.png", "leg.png"}
@@ -33,19 +31,7 @@ def run(argv, capsys):
 
 @pytest.fixture(scope="module")
 def ref_csv(tmp_path_factory):
-    d = tmp_path_factory.mktemp("ref")
-    s = synth_exercise("heel_slide", seed=2, repetitions=1)
-    t = np.arange(0, s.truth["time_s"].iloc[-1], 0.02)
-    frame = pd.DataFrame({"time_s": t} | {
-        ANGLE_COLUMNS[j]: np.interp(t, s.truth["time_s"], s.truth[ANGLE_COLUMNS[j]])
-        for j in JOINTS})
-    angles = d / "heel_slide.csv"
-    angles.write_text(format_angles_csv(frame))
-    out = d / "ref.csv"
-    with pytest.raises(SystemExit) as exc:
-        main(["reference", str(angles), "--posture", "reclined", "-o", str(out)])
-    assert exc.value.code == 0
-    return out
+    return heel_slide_reference_csv(tmp_path_factory.mktemp("ref"))
 
 
 class _Checker(HTMLParser):

@@ -16,17 +16,14 @@ import time
 from contextlib import contextmanager
 
 import numpy as np
-import pandas as pd
 import pytest
+from helpers import heel_slide_reference_csv
 
-from gonioflow.angles_csv import format_angles_csv
 from gonioflow.cli import main
-from gonioflow.joints import ANGLE_COLUMNS, JOINTS
 from gonioflow.replay import SimPlant, Supervisor, replay
 from gonioflow.replay import protocol as proto
 from gonioflow.replay.tcp import PlantConnectionError, TcpPlant, read_frame, serve
 from gonioflow.sim import ComputedTorqueController, NukawaModel
-from gonioflow.synth import synth_exercise
 
 # ------------------------------------------------------------------ protocol (pure)
 
@@ -238,19 +235,7 @@ def test_non_loopback_is_refused_unless_allowed():
 
 @pytest.fixture(scope="module")
 def ref_csv(tmp_path_factory):
-    d = tmp_path_factory.mktemp("ref")
-    s = synth_exercise("heel_slide", seed=2, repetitions=1)
-    t = np.arange(0, s.truth["time_s"].iloc[-1], 0.02)
-    frame = pd.DataFrame({"time_s": t} | {
-        ANGLE_COLUMNS[j]: np.interp(t, s.truth["time_s"], s.truth[ANGLE_COLUMNS[j]])
-        for j in JOINTS})
-    angles = d / "heel_slide.csv"
-    angles.write_text(format_angles_csv(frame))
-    out = d / "ref.csv"
-    with pytest.raises(SystemExit) as exc:
-        main(["reference", str(angles), "--posture", "reclined", "-o", str(out)])
-    assert exc.value.code == 0
-    return out
+    return heel_slide_reference_csv(tmp_path_factory.mktemp("ref"))
 
 
 def _run(argv, capsys):

@@ -31,6 +31,7 @@ LAZY_COMMANDS = {
     "replay": "gonioflow.cli_replay:replay",
     "plant": "gonioflow.cli_plant:plant",
     "run": "gonioflow.cli_run:run",
+    "table6": "gonioflow.cli_table6:table6",
 }
 
 
@@ -211,11 +212,13 @@ def demo_cmd(output: Path) -> None:
     Table 6 exercises 4 and 5 leave the range of motion; the leg press is out of the five-bar
     device's reach). Each reference is then replayed against the simulated robot with
     --friction-compensation (<name>_replay/: trace, scores, plots, report.html). index.html
-    links every replay report and lists each stage's outcome.
+    links every replay report and lists each stage's outcome; table6.csv and table6.md (and
+    index.html) put the replays beside the paper's Table 6, a row per exercise.
     """
     from gonioflow.angles_csv import format_angles_csv
     from gonioflow.atomic import write_bytes_atomic, write_text_atomic
     from gonioflow.calibrate import calibrate_recording, parse_protocol
+    from gonioflow.cli_table6 import demo_table6
     from gonioflow.filters.conditioning import angles_frame
     from gonioflow.ingest import read_recording
     from gonioflow.ingest.summary import summarize
@@ -257,8 +260,10 @@ def demo_cmd(output: Path) -> None:
                    f"{len(result.report['gaps_filled'])} gap(s) filled; deg: {ranges}")
         outcomes[path.stem] = {"angles": ("written", f"{path.stem}_angles.csv")}
         outcomes[path.stem] |= _demo_reference(output, path.stem)
+    table6_html = demo_table6(output, outcomes)
+    click.echo(f"Table 6 beside the paper: {(output / 'table6.md').resolve()}")
     index = output / "index.html"
-    write_text_atomic(index, _demo_index(outcomes))
+    write_text_atomic(index, _demo_index(outcomes, table6_html))
     write_text_atomic(output / "README.txt",
                       "gonioflow demo output, from the bundled synthetic session:\n"
                       "- calibration.json: the two-point calibration from the button events\n"
@@ -268,6 +273,8 @@ def demo_cmd(output: Path) -> None:
                       "- <exercise>_replay/: replay against the simulated robot (trace.csv, "
                       "scores.json, plots, report.html)\n"
                       "- <recording>.summary.json: what each recording holds\n"
+                      "- table6.csv / table6.md: the replays in the layout of the paper's "
+                      "Table 6, beside its figures\n"
                       "- index.html: every exercise's stages and a link to its replay report\n")
     click.echo(f"index of the reports: {index.resolve()}")
     click.echo(f"demo output in {output.resolve()}")
@@ -320,8 +327,11 @@ def _demo_reference(output: Path, stem: str) -> dict[str, tuple[str, str]]:
     return outcomes
 
 
-def _demo_index(outcomes: dict[str, dict[str, tuple[str, str]]]) -> str:
-    """The demo's index.html: a row per exercise, each stage's outcome, links to the reports."""
+def _demo_index(outcomes: dict[str, dict[str, tuple[str, str]]], table6_html: str = "") -> str:
+    """The demo's index.html: a row per exercise, each stage's outcome, links to the reports.
+
+    ``table6_html`` (:func:`gonioflow.replay.table6.table6_html`) goes below the stage table.
+    """
     from html import escape
 
     stages = ["angles", "reference", "five-bar", "replay"]
@@ -345,11 +355,23 @@ def _demo_index(outcomes: dict[str, dict[str, tuple[str, str]]]) -> str:
             "<title>gonioflow demo</title>\n<style>body{font-family:sans-serif;margin:2em}"
             "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:.3em .6em;"
             "text-align:left;vertical-align:top}.refused,.stopped{background:#fde8e8}"
-            ".not-run{color:#888}</style>\n</head>\n<body>\n<h1>gonioflow demo</h1>\n"
+            ".not-run{color:#888}.paper{color:#666}</style>\n</head>\n<body>\n"
+            "<h1>gonioflow demo</h1>\n"
             "<p>The bundled synthetic session, from calibration to replay against the "
             "simulated robot (with --friction-compensation). A refusal is a safety check "
             "doing its job.</p>\n"
-            f"<table>\n<tr>{head}</tr>\n" + "\n".join(rows) + "\n</table>\n</body>\n</html>\n")
+            f"<table>\n<tr>{head}</tr>\n" + "\n".join(rows) + "\n</table>\n"
+            + (_DEMO_TABLE6_INTRO + table6_html if table6_html else "")
+            + "</body>\n</html>\n")
+
+
+_DEMO_TABLE6_INTRO = (
+    "<h2>Table 6: the replays beside the paper</h2>\n"
+    "<p>The replays in the layout of the Nukawa paper's Table 6 (also in "
+    '<a href="table6.md">table6.md</a> and <a href="table6.csv">table6.csv</a>). They use '
+    "--friction-compensation, which the paper's controller does not have, and they replay "
+    "synthetic exercises, so the figures are not expected to match the paper's. An exercise "
+    "refused before its replay has a row saying so, with the paper's figures only.</p>\n")
 
 
 def bundled_session_dir() -> Path:

@@ -80,3 +80,21 @@ def test_demo_replays_and_writes_an_index_linking_the_reports(demo):
     for link in links:
         scores = json.loads((out / link).with_name("scores.json").read_text())
         assert scores["completed"], link
+
+
+def test_demo_writes_table6_and_puts_it_in_the_index(demo):
+    out, _, text = demo
+    table = pd.read_csv(out / "table6.csv")
+    assert list(table["exercise"]) == [1, 2, 3, 4, 5, 6]
+    assert list(table["completed"]) == [True, True, True, False, False, True]
+    assert table["friction_compensation"].iloc[[0, 1, 2, 5]].all()
+    for i in (3, 4):  # refused before replay: a row saying so, the paper's figures only
+        assert table["status"][i].startswith("not replayed: the reference was refused")
+        assert np.isnan(table["torque_max_hip_nm"][i])
+        assert table["paper_torque_max_hip_nm"][i] > 0
+    md = (out / "table6.md").read_text()
+    assert md.count("\n| ") == 1 + 6 and "| 6 | 06_heel_slide_replay | 165 (165) |" in md
+    html = (out / "index.html").read_text()
+    assert html.index("<h2>Table 6") > html.index("</table>")  # below the stage table
+    assert html.count('<table class="table6">') == 1 and html.count('class="not-replayed"') == 2
+    assert "They use --friction-compensation" in html

@@ -51,17 +51,52 @@ STIFF_STEP = 0.75  # default bound on h * friction_rate
 UNSTABLE_STEP = 2.5  # h * friction_rate beyond which an explicit substeps is refused
 _GRID = np.linspace(-math.pi, math.pi, 181)  # q2, q3 every 2 degrees (M does not depend on q1)
 _RATE_MARGIN = 1.05  # the grid's maximum, with room for the maximum between grid points
+_Q2, _Q3 = (a.ravel() for a in np.meshgrid(_GRID, _GRID))
+_COS2, _COS3, _COS23 = np.cos(_Q2), np.cos(_Q3), np.cos(_Q2 + _Q3)
 
 
-@functools.lru_cache(maxsize=64)
+@functools.lru_cache(maxsize=4096)
 def _friction_rate(model: NukawaModel) -> float:
     kfr = np.sqrt(np.asarray(model.kfr))
     if not kfr.any():
         return 0.0
-    q2, q3 = np.meshgrid(_GRID, _GRID)
-    q = np.stack([np.zeros(q2.size), q2.ravel(), q3.ravel()], -1)
-    sym = kfr[:, None] * np.linalg.inv(model.mass_matrix(q)) * kfr[None, :]
-    return float(np.linalg.eigvalsh(sym).max()) * _RATE_MARGIN
+    # S = K^1/2 M(q)^-1 K^1/2 on the grid, as six arrays (upper triangle), M from the
+    # kernel's constants (as _kernel.accel builds it), inverted by the adjugate
+    A1, A2, A3, B12, B23, B13 = model._k[:6]
+    b12, b23, b13 = B12 * _COS2, B23 * _COS3, B13 * _COS23
+    m33 = A3
+    m23 = A3 + b23
+    m13 = m23 + b13
+    m22 = m23 + A2 + b23
+    m12 = m22 + b12 + b13
+    m11 = m12 + A1 + b12 + b13
+    c11 = m22 * m33 - m23 * m23
+    c12 = m13 * m23 - m12 * m33
+    c13 = m12 * m23 - m13 * m22
+    det = m11 * c11 + m12 * c12 + m13 * c13
+    k1, k2, k3 = (float(v) for v in kfr)
+    s = (k1 * k1 * c11 / det, k2 * k2 * (m11 * m33 - m13 * m13) / det,
+         k3 * k3 * (m11 * m22 - m12 * m12) / det, k1 * k2 * c12 / det, k1 * k3 * c13 / det,
+         k2 * k3 * (m12 * m13 - m11 * m23) / det)
+    return float(_largest_eigenvalue_sym3(*s).max()) * _RATE_MARGIN
+
+
+def _largest_eigenvalue_sym3(a, b, c, x, y, z) -> np.ndarray:
+    """The largest eigenvalue of symmetric 3x3 matrices ``[[a, x, y], [x, b, z], [y, z, c]]``.
+
+    The trigonometric closed form: :func:`numpy.linalg.eigvalsh`'s last value to rounding
+    (the tests compare them), and much faster on many small matrices.
+    """
+    q = (a + b + c) / 3.0
+    p1 = x * x + y * y + z * z
+    p2 = (a - q) ** 2 + (b - q) ** 2 + (c - q) ** 2 + 2.0 * p1
+    p = np.sqrt(p2 / 6.0)
+    safe = np.where(p > 0, p, 1.0)
+    ba, bb, bc = (a - q) / safe, (b - q) / safe, (c - q) / safe
+    bx, by, bz = x / safe, y / safe, z / safe
+    r = 0.5 * (ba * (bb * bc - bz * bz) - bx * (bx * bc - bz * by) + by * (bx * bz - bb * by))
+    phi = np.arccos(np.clip(r, -1.0, 1.0)) / 3.0
+    return np.where(p > 0, q + 2.0 * p * np.cos(phi), q)
 
 
 def friction_rate(model: NukawaModel) -> float:

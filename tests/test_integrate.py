@@ -160,3 +160,20 @@ def test_refusals():
         advance(m, [0, 0, 0], [0, 0, 0], [0, 0, 0], dt_s=0.0)
     with pytest.raises(SimInputError, match="substeps"):
         advance(m, [0, 0, 0], [0, 0, 0], [0, 0, 0], substeps=2.5)
+
+
+def test_friction_rate_closed_form_matches_eigvalsh():
+    """The grid's closed-form eigenvalues against numpy's eigvalsh on M(q)^-1 from the model."""
+    from gonioflow.sim import integrate
+
+    rng = np.random.default_rng(7)
+    q2, q3 = np.meshgrid(integrate._GRID, integrate._GRID)
+    q = np.stack([np.zeros(q2.size), q2.ravel(), q3.ravel()], -1)
+    for i in range(12):
+        kfr = (40.0, 40.0, 40.0) if i < 6 else tuple(rng.uniform(0.0, 60.0, 3))
+        m = NukawaModel(tuple(rng.uniform(0.05, 0.6, 3)), tuple(rng.uniform(0.5, 20.0, 3)),
+                        tuple(rng.uniform(0.0, 20.0, 3)), kfr=kfr)
+        k = np.sqrt(np.asarray(m.kfr))
+        sym = k[:, None] * np.linalg.inv(m.mass_matrix(q)) * k[None, :]
+        expected = float(np.linalg.eigvalsh(sym).max()) * 1.05
+        assert friction_rate(m) == pytest.approx(expected, rel=1e-12)

@@ -1,0 +1,167 @@
+"""One reference replayed for many cases at once (plants, controllers), each supervised alone.
+
+The loop of :func:`gonioflow.replay.loop.replay`, tick for tick, with the plants and
+controllers of :mod:`gonioflow.sim.batch` (arrays, one element per case) and the safety
+supervisor's three checks vectorized: each case is stopped (latched) by its own first
+violation, frozen from then on, and gets its own :class:`~gonioflow.replay.loop.ReplayResult`
+whose ticks, stop and scores mean what a single replay's do. A case's result does not depend
+on the other cases of the batch; it agrees with a single in-process replay of the same plant
+and controller to rounding (the tests check 1e-9 rad), not bit for bit (numpy's ``cos`` and
+``sin`` against :mod:`math`'s).
+
+The controller compute time of a batch is measured per tick for the whole batch and shared
+out equally (``compute_s`` is the batch's time divided by the number of cases).
+
+Examples
+--------
+>>> import numpy as np
+>>> from gonioflow.sim import ComputedTorqueController, NukawaModel
+>>> plants = [NukawaModel.from_subject(height_m=h, mass_kg=70.0) for h in (1.5, 1.8)]
+>>> t = np.arange(26) * 0.02
+>>> q = np.tile(np.radians([0.0, 0.0, 90.0]), (26, 1))
+>>> res = replay_many(t, q, 0 * q, 0 * q, plants=plants,
+...                   controllers=[ComputedTorqueController(p) for p in plants])
+>>> [(r.completed, r.n_ticks) for r in res]
+[(True, 26), (True, 26)]
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from gonioflow.replay.loop import ReplayError, ReplayResult, _check_reference
+from gonioflow.replay.supervisor import JOINTS, SafetyStop, Supervisor
+from gonioflow.sim.batch import ControllerBatch, PlantBatch
+
+
+def replay_many(time_s, q_d, dq_d, ddq_d, *, plants, controllers,
+                supervisor: Supervisor | None = None) -> list[ReplayResult]:
+    """Replay one reference for each (plant, controller) pair, as fast as possible.
+
+    Parameters
+    ----------
+    time_s, q_d, dq_d, ddq_d : array-like
+        The reference, as :func:`gonioflow.replay.loop.replay` takes it.
+    plants : sequence of NukawaModel
+        One plant per case (each with its own default Runge-Kutta step count).
+    controllers : sequence of ComputedTorqueController
+        One controller per case, all with one mode and one period ``Ts``.
+    supervisor : Supervisor, optional
+        The settings every case is supervised with (each case gets its own stop); default
+        the supervisor's defaults with no range-of-motion limits. It is not modified.
+
+    Returns
+    -------
+    list of ReplayResult
+        One per case, in order.
+
+    Raises
+    ------
+    ReplayError
+        As :func:`~gonioflow.replay.loop.replay`, and for plants and controllers that do not
+        pair up.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gonioflow.sim import ComputedTorqueController, NukawaModel
+    >>> m = NukawaModel.table1()
+    >>> t = np.arange(101) * 0.02
+    >>> q = np.tile(np.radians([0.0, 0.0, 90.0]), (101, 1))
+    >>> held, fell = replay_many(t, q, 0 * q, 0 * q, plants=[m, m.scaled(mass=2.0)],
+    ...                          controllers=[ComputedTorqueController(m)] * 2)
+    >>> held.completed, (fell.stop.reason, fell.stop.joint, fell.stop.time_s)  # twice as heavy
+    (True, ('tracking', 'hip', 0.36))
+    """
+    plants, controllers = list(plants), list(controllers)
+    if not plants or len(plants) != len(controllers):
+        raise ReplayError(f"need one controller per plant, got {len(plants)} plants and "
+                          f"{len(controllers)} controllers")
+    cb = ControllerBatch(controllers)
+    ts = cb.ts_s
+    t, qd, vd, ad = _check_reference(time_s, q_d, dq_d, ddq_d, ts)
+    pb = PlantBatch(plants, ts)
+    sup = Supervisor(ts_s=ts) if supervisor is None else supervisor
+    n, cases = t.size, len(plants)
+    tol = math.radians(sup.path_tolerance_deg)
+    margin = math.radians(sup.rom_margin_deg)
+    sat_limit = sup.max_saturated_s + 1e-9 * ts
+    limits = sup.position_limits_rad
+    rows_q, rows_v, rows_a, rows_t = qd.tolist(), vd.tolist(), ad.tolist(), t.tolist()
+
+    qs = np.empty((n, cases, 3))
+    dqs = np.empty((n, cases, 3))
+    taus = np.empty((n, cases, 3))
+    sats = np.zeros((n, cases, 3), dtype=bool)
+    compute = np.empty(n)
+    last = np.full(cases, n - 1)
+    stops: list[SafetyStop | None] = [None] * cases
+    active = np.ones(cases, dtype=bool)
+    sat_ticks = np.zeros((cases, 3), dtype=np.int64)
+    state = pb.rest_state(rows_q[0])
+    clock = time.perf_counter
+    for k in range(n):
+        qk = np.stack(state[:3], -1)
+        qs[k] = qk
+        dqs[k] = np.stack(state[3:], -1)
+        tripped = _check_state(qk, rows_q[k], limits, margin, tol) & active[:, None, None]
+        start = clock()
+        tau, sat = cb.torques(state, rows_q[k], rows_v[k], rows_a[k])
+        compute[k] = (clock() - start) / cases
+        taus[k] = np.stack(tau, -1)
+        sats[k] = sat
+        rom_hit, track_hit = tripped[:, 0], tripped[:, 1]
+        for i in np.flatnonzero(rom_hit.any(axis=1) | track_hit[:, 0]).tolist():
+            stops[i] = _state_stop(i, k, rows_t[k], qk[i], rows_q[k], limits, margin, sup)
+        stopped_now = np.array([s is not None for s in stops]) & active
+        watch = active & ~stopped_now
+        sat_ticks = np.where(sat & watch[:, None], sat_ticks + 1, np.where(watch[:, None], 0,
+                                                                           sat_ticks))
+        held = sat_ticks * ts
+        over = (held > sat_limit) & watch[:, None]
+        for i in np.flatnonzero(over.any(axis=1)).tolist():
+            j = int(np.argmax(np.where(over[i], held[i], -np.inf)))
+            stops[i] = SafetyStop("saturation", k, float(rows_t[k]), JOINTS[j],
+                                  float(held[i, j]), float(sup.max_saturated_s), "s")
+            stopped_now[i] = True
+        last[stopped_now] = k
+        active &= ~stopped_now
+        if k == n - 1 or not active.any():
+            break
+        state = pb.advance(state, tau, ts, active=active)
+    out = []
+    for i in range(cases):
+        m = int(last[i]) + 1
+        out.append(ReplayResult(
+            time_s=t[:m], q_d=qd[:m], dq_d=vd[:m], q=qs[:m, i].copy(), dq=dqs[:m, i].copy(),
+            tau=taus[:m, i].copy(), saturated=sats[:m, i].copy(), compute_s=compute[:m].copy(),
+            ts_s=ts, torque_limits_nm=cb.torque_limits_nm[i].copy(), reference_ticks=n,
+            stop=stops[i]))
+    return out
+
+
+def _check_state(q, q_d, limits, margin: float, tol: float) -> np.ndarray:
+    """``(N, 2, 3)`` flags: [:, 0] the range-of-motion violations, [:, 1] tracking (any joint)."""
+    flags = np.zeros((q.shape[0], 2, 3), dtype=bool)
+    if limits is not None:
+        lo = np.array([a for a, _ in limits]) - margin
+        hi = np.array([b for _, b in limits]) + margin
+        flags[:, 0] = (q < lo) | (q > hi)
+    err = np.abs(np.array(q_d) - q)
+    flags[:, 1] = (err.max(axis=1) > tol)[:, None]
+    return flags
+
+
+def _state_stop(i: int, k: int, time_s: float, q, q_d, limits, margin: float,
+                sup: Supervisor) -> SafetyStop:
+    """The stop a fresh supervisor gives case ``i``'s state at tick ``k`` (its exact wording)."""
+    probe = Supervisor(limits, rom_margin_deg=sup.rom_margin_deg,
+                       path_tolerance_deg=sup.path_tolerance_deg,
+                       max_saturated_s=sup.max_saturated_s, ts_s=sup.ts_s)
+    stop = probe.check_state(k, time_s, q.tolist(), q_d)
+    if stop is None:  # pragma: no cover - the vectorized check and the supervisor disagree
+        raise AssertionError(f"case {i}: the batch check tripped at tick {k}, the supervisor not")
+    return stop

@@ -32,6 +32,7 @@ LAZY_COMMANDS = {
     "plant": "gonioflow.cli_plant:plant",
     "run": "gonioflow.cli_run:run",
     "table6": "gonioflow.cli_table6:table6",
+    "sweep": "gonioflow.cli_sweep:sweep",
 }
 
 
@@ -217,26 +218,16 @@ def demo_cmd(output: Path) -> None:
     """
     from gonioflow.angles_csv import format_angles_csv
     from gonioflow.atomic import write_bytes_atomic, write_text_atomic
-    from gonioflow.calibrate import calibrate_recording, parse_protocol
     from gonioflow.cli_table6 import demo_table6
     from gonioflow.filters.conditioning import angles_frame
     from gonioflow.ingest import read_recording
     from gonioflow.ingest.summary import summarize
     from gonioflow.plot_angles import conditioning_png
 
-    session = bundled_session_dir()
-    calibration = session / "calibration.txt"
-    protocol_path = session / "calibration_protocol.toml"
-    exercises = sorted(p for p in session.glob("[0-9][0-9]_*.txt")
-                       if not p.stem.endswith("_truth"))
-    if not calibration.is_file() or not protocol_path.is_file() or not exercises:
-        raise InputError(str(session), "the bundled session is incomplete")
     if output.exists() and not output.is_dir():
         raise InputError(str(output), "exists and is not a folder")
-
-    rec = read_recording(calibration)
-    cal = calibrate_recording(rec, parse_protocol(protocol_path.read_text(),
-                                                  source=str(protocol_path)), sha256=rec.sha256)
+    rec, cal, exercises = bundled_session()
+    calibration = bundled_session_dir() / "calibration.txt"
     write_text_atomic(output / "calibration.summary.json", json.dumps(summarize(rec), indent=2))
     write_text_atomic(output / "calibration.json", json.dumps(cal.to_dict(), indent=2) + "\n")
     click.echo("replay runs with --friction-compensation: the paper's control law without it "
@@ -372,6 +363,24 @@ _DEMO_TABLE6_INTRO = (
     "--friction-compensation, which the paper's controller does not have, and they replay "
     "synthetic exercises, so the figures are not expected to match the paper's. An exercise "
     "refused before its replay has a row saying so, with the paper's figures only.</p>\n")
+
+
+def bundled_session() -> tuple:
+    """The bundled session: its calibration recording, that calibration, the exercise files."""
+    from gonioflow.calibrate import calibrate_recording, parse_protocol
+    from gonioflow.ingest import read_recording
+
+    session = bundled_session_dir()
+    calibration = session / "calibration.txt"
+    protocol_path = session / "calibration_protocol.toml"
+    exercises = sorted(p for p in session.glob("[0-9][0-9]_*.txt")
+                       if not p.stem.endswith("_truth"))
+    if not calibration.is_file() or not protocol_path.is_file() or not exercises:
+        raise InputError(str(session), "the bundled session is incomplete")
+    rec = read_recording(calibration)
+    cal = calibrate_recording(rec, parse_protocol(protocol_path.read_text(),
+                                                  source=str(protocol_path)), sha256=rec.sha256)
+    return rec, cal, exercises
 
 
 def bundled_session_dir() -> Path:

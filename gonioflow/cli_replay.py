@@ -13,11 +13,16 @@ import json
 import math
 import sys
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from gonioflow.errors import InputError
+
+if TYPE_CHECKING:
+    import numpy as np
 
 OUTPUT_FILES = ("trace.csv", "scores.json", "report.html") + tuple(
     f"{name}.png" for name in ("angles", "error", "torque", "velocity"))
@@ -77,8 +82,8 @@ def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
     a self-contained DIR/report.html. See docs/replay.md.
     """
     from gonioflow.atomic import write_bytes_atomic, write_text_atomic
-    from gonioflow.cli import read_input_bytes, refuse_overwriting_input
-    from gonioflow.reference_io import parse_reference_csv, sidecar_path
+    from gonioflow.cli import refuse_overwriting_input
+    from gonioflow.reference_io import sidecar_path
     from gonioflow.replay import SimPlant, Supervisor
     from gonioflow.replay import replay as run_replay
     from gonioflow.replay.report import plot_pngs, report_html, trace_csv
@@ -134,31 +139,9 @@ def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
         raise InputError("--kp", str(exc)) from None
 
     # ---- the reference and its sidecar
-    data = read_input_bytes(reference_csv)
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError:
-        raise InputError(src, "is not UTF-8 text") from None
-    frame = parse_reference_csv(text, source=src)
-    if not side_path.is_file():
-        raise InputError(str(side_path), "no such file: the reference's sidecar (written by "
-                         "gonioflow reference beside REF.csv) is needed for its limits and "
-                         "provenance")
-    sidecar, limits = _read_sidecar(side_path)
-    t = frame["time_s"].to_numpy()
-    steps = t[1:] - t[:-1]
-    worst = int(abs(steps - ROBOT_TS_S).argmax())
-    if not math.isclose(steps[worst], ROBOT_TS_S, rel_tol=1e-6):
-        raise InputError(src, f"samples must be {ROBOT_TS_S:g} s apart (the robot's 50 Hz "
-                         f"controller), found a step of {steps[worst]:.6g} s",
-                         f"line {worst + 3}")
-    if not math.isclose(float(sidecar["dt_s"]), ROBOT_TS_S, rel_tol=1e-9):
-        raise InputError(str(side_path), f"dt_s is {sidecar['dt_s']!r}, not the robot's "
-                         f"{ROBOT_TS_S:g} s")
-    names = lambda p, u: [f"{p}{k}_{u}" for k in (1, 2, 3)]  # noqa: E731
-    q_d = frame[names("q", "rad")].to_numpy()
-    dq_d = frame[names("dq", "rad_s")].to_numpy()
-    ddq_d = frame[names("ddq", "rad_s2")].to_numpy()
+    ref = read_reference_input(reference_csv)
+    data, sidecar, side_path, limits = ref.data, ref.sidecar, ref.sidecar_path, ref.limits
+    t, q_d, dq_d, ddq_d = ref.time_s, ref.q_d, ref.dq_d, ref.ddq_d
     try:
         supervisor = Supervisor(limits, rom_margin_deg=rom_margin_deg,
                                 path_tolerance_deg=path_tolerance_deg,
@@ -237,6 +220,56 @@ def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
         click.echo(f"stopped: {result.stop.message}; outputs in {out_dir}", err=True)
         sys.exit(1)  # not click's Exit: under standalone_mode=False click would return 0
 
+
+
+@dataclass(frozen=True, eq=False)
+class ReferenceInput:
+    """A Reference CSV as read for a replay: its bytes, sidecar, limits and arrays."""
+
+    path: Path
+    data: bytes
+    sidecar: dict
+    sidecar_path: Path
+    limits: list[tuple[float, float]]
+    time_s: np.ndarray
+    q_d: np.ndarray
+    dq_d: np.ndarray
+    ddq_d: np.ndarray
+
+
+def read_reference_input(reference_csv: Path) -> ReferenceInput:
+    """Read and check a Reference CSV and its sidecar for a replay, or a one-line refusal."""
+    from gonioflow.cli import read_input_bytes
+    from gonioflow.reference_io import parse_reference_csv, sidecar_path
+
+    src = str(reference_csv)
+    side_path = sidecar_path(reference_csv)
+    data = read_input_bytes(reference_csv)
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(src, "is not UTF-8 text") from None
+    frame = parse_reference_csv(text, source=src)
+    if not side_path.is_file():
+        raise InputError(str(side_path), "no such file: the reference's sidecar (written by "
+                         "gonioflow reference beside REF.csv) is needed for its limits and "
+                         "provenance")
+    sidecar, limits = _read_sidecar(side_path)
+    t = frame["time_s"].to_numpy()
+    steps = t[1:] - t[:-1]
+    worst = int(abs(steps - ROBOT_TS_S).argmax())
+    if not math.isclose(steps[worst], ROBOT_TS_S, rel_tol=1e-6):
+        raise InputError(src, f"samples must be {ROBOT_TS_S:g} s apart (the robot's 50 Hz "
+                         f"controller), found a step of {steps[worst]:.6g} s",
+                         f"line {worst + 3}")
+    if not math.isclose(float(sidecar["dt_s"]), ROBOT_TS_S, rel_tol=1e-9):
+        raise InputError(str(side_path), f"dt_s is {sidecar['dt_s']!r}, not the robot's "
+                         f"{ROBOT_TS_S:g} s")
+    names = lambda p, u: [f"{p}{k}_{u}" for k in (1, 2, 3)]  # noqa: E731
+    q_d = frame[names("q", "rad")].to_numpy()
+    dq_d = frame[names("dq", "rad_s")].to_numpy()
+    ddq_d = frame[names("ddq", "rad_s2")].to_numpy()
+    return ReferenceInput(reference_csv, data, sidecar, side_path, limits, t, q_d, dq_d, ddq_d)
 
 def _parse_plant_url(url: str) -> tuple[str, int]:
     """``tcp://HOST:PORT`` (``[::1]`` for IPv6) to ``(host, port)``, or a one-line refusal."""

@@ -109,7 +109,7 @@ def replay_many(time_s, q_d, dq_d, ddq_d, *, plants, controllers,
         dqs[k] = np.stack(state[3:], -1)
         tripped = _check_state(qk, rows_q[k], limits, margin, tol) & active[:, None, None]
         start = clock()
-        tau, sat = cb.torques(state, rows_q[k], rows_v[k], rows_a[k])
+        tau, sat = cb.torques(state, rows_q[k], rows_v[k], rows_a[k], active=active)
         compute[k] = (clock() - start) / cases
         taus[k] = np.stack(tau, -1)
         sats[k] = sat

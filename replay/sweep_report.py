@@ -248,7 +248,7 @@ def _worst_rows(summary: dict) -> list[list]:
                     rows.append([name, _SCOPE_TITLES[scope], j, _CRITERION_TITLES[criterion],
                                  c[suffix], c["case_id"], c["height_m"], c["mass_kg"],
                                  c["sex"], c["kp_per_s2"], c["td_s"],
-                                 c["mass_mismatch_ratio"], c["status"]])
+                                 c["model_mass_error"], c["status"]])
     return rows
 
 
@@ -344,7 +344,7 @@ def report_html(summary: dict, table: pd.DataFrame, images: dict[str, bytes], *,
                 *(f"{j} motor saturated" for j in JOINTS)], _shares_rows(summary)),
         "<h2>Worst cases per exercise and motor</h2>",
         _table(["exercise", "scope", "motor", "criterion", "value", "case_id", "height_m",
-                "mass_kg", "sex", "kp_per_s2", "td_s", "mass_mismatch_ratio", "status"],
+                "mass_kg", "sex", "kp_per_s2", "td_s", "model_mass_error", "status"],
                _worst_rows(summary)),
         f"<h2>Stopped and failed cases ({trouble_count})</h2>",
     ]

@@ -35,7 +35,7 @@ Keys of :func:`summarize_sweep` (every quantity carries its unit):
 ``cases_count``                   rows of the table
 ``exercises_count``               distinct exercises
 ``axes``                          distinct values: ``exercise``, ``height_m``, ``mass_kg``,
-                                  ``sex``, ``kp_per_s2``, ``td_s``, ``mass_mismatch_ratio``
+                                  ``sex``, ``kp_per_s2``, ``td_s``, ``model_mass_error``
 ``design_range``,                 extent of the cases in / beyond the design range:
 ``beyond_design_range``           ``cases_count``, ``height_min_m``, ``height_max_m``,
                                   ``mass_min_kg``, ``mass_max_kg`` (None without cases)
@@ -50,7 +50,7 @@ A scope dict: the extent keys above; ``saturated_any_motor``, ``path_tolerance_e
 ``saturation``: a share plus ``by_joint_count``); ``failure_messages`` (distinct, sorted); and
 ``motors.<hip|knee|ankle>``: ``saturated`` (share), ``worst_torque_peak`` and
 ``worst_normalized_ise`` (None when no case has the value): ``case_id``, ``height_m``,
-``mass_kg``, ``sex``, ``kp_per_s2``, ``td_s``, ``mass_mismatch_ratio``, ``status``, and
+``mass_kg``, ``sex``, ``kp_per_s2``, ``td_s``, ``model_mass_error``, ``status``, and
 ``torque_peak_pct_of_limit`` with ``saturated_ticks``, or ``normalized_ise_deg2``.
 
 Examples
@@ -60,8 +60,8 @@ Examples
 (False, True)
 >>> print(s["verdict"])
 NOT safe: 1 of 2 exercises fail in the design range (1.44-1.85 m, 50-85 kg; sex average;
-kp 150 1/s^2; td 0.1 s; mass mismatch 1; 18 cases): heel_slide saturates the knee motor in
-11 % of cases (1 of 9; worst 1.85 m, 85 kg, case 10: 110 % of the limit)
+kp 150 1/s^2; td 0.1 s; model mass error 0; 18 cases): heel_slide saturates the knee motor
+in 11 % of cases (1 of 9; worst 1.85 m, 85 kg, case 10: 110 % of the limit)
 >>> s["exercises"]["heel_slide"]["design_range"]["motors"]["knee"]["worst_torque_peak"]["case_id"]
 10
 """
@@ -90,7 +90,7 @@ JOINT_SCORES = (
 )
 #: The columns of a sweep table, in order.
 COLUMNS = (
-    "case_id", "exercise", "height_m", "mass_kg", "sex", "kp", "td_s", "mass_mismatch",
+    "case_id", "exercise", "height_m", "mass_kg", "sex", "kp", "td_s", "model_mass_error",
     "in_design_range", "status", "stop_reason", "stop_joint", "stop_time_s", "failure",
     "ticks", "reference_ticks", "duration_s",
     *(f"{j}_{s}" for j in JOINTS for s in JOINT_SCORES),
@@ -101,14 +101,14 @@ STOP_REASONS = ("rom", "tracking", "saturation")
 SCOPES = ("all", "design_range", "beyond_design_range")
 #: The summary's names for the table's case columns (units in the names).
 CASE_KEYS = {"case_id": "case_id", "height_m": "height_m", "mass_kg": "mass_kg", "sex": "sex",
-             "kp": "kp_per_s2", "td_s": "td_s", "mass_mismatch": "mass_mismatch_ratio"}
+             "kp": "kp_per_s2", "td_s": "td_s", "model_mass_error": "model_mass_error"}
 #: The worst-case criteria: the summary key, the per-joint column suffix and tie-breakers.
 CRITERIA = {
     "worst_torque_peak": ("torque_peak_pct_of_limit", ("saturated_ticks",)),
     "worst_normalized_ise": ("normalized_ise_deg2", ()),
 }
 _SUMMARY_COLUMNS = (
-    "case_id", "exercise", "height_m", "mass_kg", "sex", "kp", "td_s", "mass_mismatch",
+    "case_id", "exercise", "height_m", "mass_kg", "sex", "kp", "td_s", "model_mass_error",
     "in_design_range", "status", "stop_reason", "stop_joint", "failure",
     "saturated_ticks_any_motor",
     *(f"{j}_{s}" for j in JOINTS for s in ("torque_peak_pct_of_limit", "normalized_ise_deg2",
@@ -267,7 +267,7 @@ def _span(lo, hi, unit: str) -> str:
 
 
 def _varying(table: pd.DataFrame) -> list[str]:
-    return [c for c in ("sex", "kp", "td_s", "mass_mismatch") if table[c].dropna().nunique() > 1]
+    return [c for c in ("sex", "kp", "td_s", "model_mass_error") if table[c].dropna().nunique() > 1]
 
 
 def _ranges_text(rows: pd.DataFrame) -> str:
@@ -278,7 +278,7 @@ def _ranges_text(rows: pd.DataFrame) -> str:
     if sexes:
         parts.append("sex " + ", ".join(sexes))
     for col, label, unit in (("kp", "kp", "1/s^2"), ("td_s", "td", "s"),
-                             ("mass_mismatch", "mass mismatch", "")):
+                             ("model_mass_error", "model mass error", "")):
         v = _values(rows, col)
         v = v[np.isfinite(v)]
         if v.size:
@@ -289,7 +289,7 @@ def _ranges_text(rows: pd.DataFrame) -> str:
 
 _CASE_LABELS = {"sex": ("sex", "{}"), "kp": ("kp_per_s2", "kp {:.4g} 1/s^2"),
                 "td_s": ("td_s", "td {:.4g} s"),
-                "mass_mismatch": ("mass_mismatch_ratio", "mass mismatch {:.4g}")}
+                "model_mass_error": ("model_mass_error", "model mass error {:+.0%}")}
 
 
 def _case_text(case: dict, varying: list[str]) -> str:
@@ -601,7 +601,7 @@ def _demo_row(case_id: int, exercise: str, h: float, m: float, cs) -> dict:
     stopped = exercise == "straight_leg_raise" and (h, m) == (1.44, 100.0)
     ticks = 0 if failed else 101 if stopped else 501
     row = {"case_id": case_id, "exercise": exercise, "height_m": h, "mass_kg": m,
-           "sex": "average", "kp": 150.0, "td_s": 0.1, "mass_mismatch": 1.0,
+           "sex": "average", "kp": 150.0, "td_s": 0.1, "model_mass_error": 0.0,
            "in_design_range": 1.44 <= h <= 1.85 and m <= 85.0,
            "status": "failed" if failed else "stopped" if stopped else "completed",
            "stop_reason": "tracking" if stopped else None,

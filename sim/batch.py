@@ -33,12 +33,15 @@ from __future__ import annotations
 import numpy as np
 
 from gonioflow.sim import _kernel
-from gonioflow.sim.controller import ComputedTorqueController
+from gonioflow.sim.controller import ComputedTorqueController, _control
 from gonioflow.sim.errors import SimInputError
 from gonioflow.sim.integrate import check_period, resolve_substeps
 from gonioflow.sim.model import NukawaModel
 
 accel_many, advance_many, ctc_many = _kernel.build(np.cos, np.sin)
+#: With this many cases or fewer to step, they are stepped one by one on floats (the
+#: interpreter's cost per array operation outweighs the arithmetic below ~20 cases).
+SCALAR_MAX_CASES = 12
 
 
 def stack_constants(models) -> tuple[np.ndarray, ...]:
@@ -87,10 +90,9 @@ class PlantBatch:
         self.substeps = np.array([resolve_substeps(m, self.ts_s, substeps)
                                   for m in self.models])
         self.h_s = self.ts_s / self.substeps
-        lo, hi = int(self.substeps.min()), int(self.substeps.max())
-        self._common = lo
-        # step j >= lo: the plants that still step get their h, the others 0
-        self._tail = [np.where(self.substeps > j, self.h_s, 0.0) for j in range(lo, hi)]
+        self._rows = [m._k for m in self.models]
+        self._h_list = self.h_s.tolist()
+        self._n_list = self.substeps.tolist()
 
     def __len__(self) -> int:
         """The number of plants."""
@@ -137,18 +139,32 @@ class PlantBatch:
         """
         if dt_s != self.ts_s:
             raise SimInputError(f"this batch steps {self.ts_s:g} s periods, got {dt_s:g}")
-        h, tail = self.h_s, self._tail
-        if active is not None:
-            on = np.asarray(active, dtype=bool)
-            h = np.where(on, h, 0.0)
-            tail = [np.where(on, t, 0.0) for t in tail]
-        t1, t2, t3 = tau
-        # copies: the kernel's updates (q1 += ...) are in place on arrays
-        s = advance_many(self.k, *(np.array(a, dtype=float) for a in state), t1, t2, t3, h,
-                         self._common)
-        for ht in tail:
-            s = advance_many(self.k, *s, t1, t2, t3, ht, 1)
-        return s
+        out = [np.array(a, dtype=float) for a in state]  # copies: the kernel updates in place
+        idx = (np.arange(len(self)) if active is None
+               else np.flatnonzero(np.asarray(active, dtype=bool)))
+        t1, t2, t3 = (np.broadcast_to(np.asarray(t, dtype=float), out[0].shape) for t in tau)
+        if idx.size <= SCALAR_MAX_CASES:  # a few plants: one by one on floats is faster
+            adv = _kernel.advance
+            for i in idx.tolist():
+                new = adv(self._rows[i], *(float(a[i]) for a in out), float(t1[i]),
+                          float(t2[i]), float(t3[i]), self._h_list[i], self._n_list[i])
+                for a, v in zip(out, new, strict=True):
+                    a[i] = v
+            return tuple(out)
+        whole = idx.size == len(self)
+        k = self.k if whole else tuple(c[idx] for c in self.k)
+        n = self.substeps if whole else self.substeps[idx]
+        h = self.h_s if whole else self.h_s[idx]
+        sub = [a if whole else a[idx] for a in (*out, t1, t2, t3)]
+        lo, hi = int(n.min()), int(n.max())
+        s = advance_many(k, *sub[:6], *sub[6:], h, lo)
+        for j in range(lo, hi):  # plants with fewer steps get steps of length 0
+            s = advance_many(k, *s, *sub[6:], np.where(n > j, h, 0.0), 1)
+        if whole:
+            return s
+        for a, v in zip(out, s, strict=True):
+            a[idx] = v
+        return tuple(out)
 
 
 class ControllerBatch:
@@ -173,7 +189,7 @@ class ControllerBatch:
         if not self.controllers or not all(isinstance(c, ComputedTorqueController)
                                            for c in self.controllers):
             raise SimInputError("need one or more ComputedTorqueController")
-        plans = [c._plan for c in self.controllers]
+        plans = self._plans = [c._plan for c in self.controllers]
         terms = {p[1:4] for p in plans}
         if len(terms) != 1:
             raise SimInputError("the controllers of a batch must share one mode")
@@ -195,7 +211,7 @@ class ControllerBatch:
         """The number of controllers."""
         return len(self.controllers)
 
-    def torques(self, state, q_d, dq_d, ddq_d) -> tuple[tuple, np.ndarray]:
+    def torques(self, state, q_d, dq_d, ddq_d, *, active=None) -> tuple[tuple, np.ndarray]:
         """Saturated torques (three arrays ``(N,)``, N m) and saturation flags ``(N, 3)``.
 
         Parameters
@@ -204,6 +220,8 @@ class ControllerBatch:
             Measured angles (rad) and velocities (rad/s) of each case.
         q_d, dq_d, ddq_d : three floats each
             The reference at this tick (shared by the batch).
+        active : array (N,) of bool, optional
+            The cases to compute; the others get zero torque, unsaturated.
 
         Examples
         --------
@@ -217,11 +235,33 @@ class ControllerBatch:
         >>> [round(float(t[0]), 3) for t in tau], sat.tolist()
         ([371.724, 117.1, 0.0], [[False, False, False]])
         """
+        ref = tuple(float(v) for v in (*q_d, *dq_d, *ddq_d))
+        cases = len(self)
+        idx = (np.arange(cases) if active is None
+               else np.flatnonzero(np.asarray(active, dtype=bool)))
+        if idx.size == cases and cases > SCALAR_MAX_CASES:
+            return self._law(self.k, self._cols, state, ref)
+        tau = [np.zeros(cases) for _ in range(3)]
+        sat = np.zeros((cases, 3), dtype=bool)
+        if idx.size <= SCALAR_MAX_CASES:  # one by one on floats: the same law, faster
+            for i in idx.tolist():
+                out = _control(self._plans[i], *(float(a[i]) for a in state), *ref)
+                for j in range(3):
+                    tau[j][i] = out[j]
+                sat[i] = out[3:]
+        else:
+            t_sub, sat[idx] = self._law(tuple(c[idx] for c in self.k),
+                                        [tuple(c[idx] for c in cols) for cols in self._cols],
+                                        tuple(a[idx] for a in state), ref)
+            for j in range(3):
+                tau[j][idx] = t_sub[j]
+        return tuple(tau), sat
+
+    def _law(self, k, cols, state, ref) -> tuple[tuple, np.ndarray]:
+        """The law on arrays (as ``controller._control``, operation for operation)."""
+        r1, r2, r3, v1, v2, v3, a1, a2, a3 = ref
         q1, q2, q3, d1, d2, d3 = state
-        r1, r2, r3 = (float(v) for v in q_d)
-        v1, v2, v3 = (float(v) for v in dq_d)
-        a1, a2, a3 = (float(v) for v in ddq_d)
-        (kp1, kp2, kp3), (kd1, kd2, kd3), lim, (kf1, kf2, kf3) = self._cols
+        (kp1, kp2, kp3), (kd1, kd2, kd3), lim, (kf1, kf2, kf3) = cols
         if self.m_term == "u":
             u1 = a1 + kp1 * (r1 - q1) + kd1 * (v1 - d1)
             u2 = a2 + kp2 * (r2 - q2) + kd2 * (v2 - d2)
@@ -229,7 +269,7 @@ class ControllerBatch:
         else:
             n = q1.shape
             u1, u2, u3 = np.full(n, a1), np.full(n, a2), np.full(n, a3)
-        t = list(ctc_many(self.k, q1, q2, q3, d1, d2, d3, u1, u2, u3,
+        t = list(ctc_many(k, q1, q2, q3, d1, d2, d3, u1, u2, u3,
                           self.m_term is not None, self.use_v, self.use_g))
         sat = np.empty((q1.shape[0], 3), dtype=bool)
         for j, (kf, d) in enumerate(((kf1, d1), (kf2, d2), (kf3, d3))):

@@ -25,11 +25,11 @@ MASSES = (*IN_MASSES, 90.0, 100.0)
 
 def case(case_id, exercise, h, m, *, pct=(10.0, 10.0, 10.0), ise=(1.0, 1.0, 1.0),
          status="completed", stop_reason=None, stop_joint=None, failure=None,
-         max_err=(1.0, 1.0, 1.0), sex="average", kp=150.0, td=0.1, mismatch=1.0,
+         max_err=(1.0, 1.0, 1.0), sex="average", kp=150.0, td=0.1, mismatch=0.0,
          in_range=None):
     """One row; a motor saturates (5 ticks) iff its peak torque % is above 100."""
     row = {"case_id": case_id, "exercise": exercise, "height_m": h, "mass_kg": m, "sex": sex,
-           "kp": kp, "td_s": td, "mass_mismatch": mismatch,
+           "kp": kp, "td_s": td, "model_mass_error": mismatch,
            "in_design_range": (1.44 <= h <= 1.85 and m <= 85) if in_range is None else in_range,
            "status": status, "stop_reason": stop_reason, "stop_joint": stop_joint,
            "stop_time_s": 1.0 if status == "stopped" else math.nan, "failure": failure,
@@ -124,7 +124,7 @@ def test_grid_worst_cases_by_hand():
     ankle = hs["design_range"]["motors"]["ankle"]["worst_normalized_ise"]
     assert (ankle["height_m"], ankle["mass_kg"]) == (1.85, 50.0)
     assert set(knee_in) == {"case_id", "height_m", "mass_kg", "sex", "kp_per_s2", "td_s",
-                            "mass_mismatch_ratio", "status", "torque_peak_pct_of_limit",
+                            "model_mass_error", "status", "torque_peak_pct_of_limit",
                             "saturated_ticks"}
     assert set(ise_in) - set(knee_in) == {"normalized_ise_deg2"}
 
@@ -335,7 +335,7 @@ def test_summary_is_json_ready_with_documented_keys():
                                             "worst_normalized_ise"}
     assert s["axes"]["height_m"] == list(HEIGHTS) and s["axes"]["mass_kg"] == list(MASSES)
     assert set(s["axes"]) == {"exercise", "height_m", "mass_kg", "sex", "kp_per_s2", "td_s",
-                              "mass_mismatch_ratio"}
+                              "model_mass_error"}
 
 
 def test_refusals():

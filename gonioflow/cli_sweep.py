@@ -1,0 +1,373 @@
+"""``gonioflow sweep``: every subject of the design range replayed on every exercise.
+
+The command around :mod:`gonioflow.replay.sweep` (the cases, the batched replays),
+:mod:`gonioflow.replay.executors` (serial, process pool, Dask), :mod:`gonioflow.sweep_store`
+(results stored as they come, ``--resume``), :mod:`gonioflow.replay.sweep_summary` and
+:mod:`gonioflow.replay.sweep_report` (the verdict, heat maps, report). See ``docs/sweep.md``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import click
+
+from gonioflow.errors import InputError
+
+TABLE_CSV = "sweep.csv"
+TABLE_PARQUET = "sweep.parquet"
+SUMMARY_JSON = "summary.json"
+REPORT_HTML = "report.html"
+REFERENCES_DIR = "references"
+TRACES_DIR = "traces"
+SCHEMA = "gonioflow.sweep"
+SCHEMA_VERSION = 1
+ROM_POLICIES = ("refuse", "warn", "clamp", "scale")
+
+
+def axis_options(func):
+    """The options of the sweep's axes and supervision (shared with ``gonioflow tune``)."""
+    options = [
+        click.option("--heights", default="1.44:1.85:0.01", show_default=True,
+                     help="Subject heights, m: start:stop:step (stop included), a,b,c or one."),
+        click.option("--masses", default="50:100:2", show_default=True,
+                     help="Body masses, kg (the robot was designed for up to 85 kg)."),
+        click.option("--sex", "sexes", default="average", show_default=True,
+                     help="Segment tables' column(s): average, male, female (comma list)."),
+        click.option("--friction-compensation", is_flag=True,
+                     help="Add kfr * qd to the control law (the paper's law has none)."),
+        click.option("--path-tolerance-deg", type=float, default=10.0, show_default=True,
+                     help="Stop a case whose tracking error passes this."),
+        click.option("--rom-margin-deg", type=float, default=5.0, show_default=True,
+                     help="Stop a case whose joint passes its range of motion by this."),
+        click.option("--max-saturated-s", type=float, default=0.2, show_default=True,
+                     help="Stop a case whose motor stays saturated this long."),
+        click.option("--on-rom-violation", type=click.Choice(ROM_POLICIES), default="refuse",
+                     show_default=True,
+                     help="For the bundled session's references only: what `gonioflow "
+                          "reference` does with a range-of-motion violation."),
+        click.option("--executor", type=click.Choice(["serial", "process", "dask"]),
+                     default=None, help="serial, process (the default: a local pool) or dask "
+                     "(with --scheduler or --dask-local)."),
+        click.option("--workers", type=int, default=None,
+                     help="Processes of the local pool [default: all cores]."),
+        click.option("--scheduler", default=None,
+                     help="An existing Dask scheduler, tcp://HOST:8786."),
+        click.option("--dask-local", type=int, default=None,
+                     help="Start a Dask LocalCluster with this many workers."),
+        click.option("--chunk-size", type=int, default=384, show_default=True,
+                     help="Cases replayed together (one task); results do not depend on it."),
+    ]
+    for option in reversed(options):
+        func = option(func)
+    return func
+
+
+@click.command("sweep")
+@click.argument("references", nargs=-1, type=click.Path(path_type=Path))
+@click.option("-o", "--output", type=click.Path(path_type=Path), required=True,
+              help="Folder of the sweep (its store, table, summary and report).")
+@axis_options
+@click.option("--kp", default="150", show_default=True, help="Controller Kp, 1/s^2 (an axis).")
+@click.option("--td-s", default="0.1", show_default=True, help="Controller Td, s (an axis).")
+@click.option("--model-mass-error", default="0", show_default=True,
+              help="The controller's masses off by this fraction, e.g. -0.2:0.2:0.1 (an axis).")
+@click.option("--resume", is_flag=True, help="Continue the interrupted sweep in the folder.")
+@click.option("--traces", is_flag=True, help="Also write each case's trace.csv (traces/).")
+def sweep(references: tuple[Path, ...], output: Path, heights: str, masses: str, sexes: str,
+          friction_compensation: bool, path_tolerance_deg: float, rom_margin_deg: float,
+          max_saturated_s: float, on_rom_violation: str, executor: str | None,
+          workers: int | None, scheduler: str | None, dask_local: int | None,
+          chunk_size: int, kp: str, td_s: str, model_mass_error: str, resume: bool,
+          traces: bool) -> None:
+    """Replay each exercise for every subject, gain and model error; summarize where it fails.
+
+    REFERENCES are Reference CSVs (each with its sidecar); without any, the six exercises of
+    the bundled session are built into DIR/references/ first. Each case (an exercise, a
+    subject, gains, a model error) is replayed under the safety supervisor and scored; the
+    rows are stored as they come (DIR/results.jsonl), so an interrupted sweep continues with
+    --resume. At the end: DIR/sweep.csv and sweep.parquet (one row per case), summary.json
+    (worst cases, shares, the verdict), heat maps and report.html. Exits 1 when the verdict
+    is "NOT safe" (the outputs are written), 130 when interrupted.
+    """
+    from gonioflow.replay.sweep import SweepAxes, SweepError, build_cases, parse_axis
+
+    execution = _execution(executor, workers, scheduler, dask_local, chunk_size)
+    try:
+        axes = SweepAxes(heights_m=parse_axis(heights, name="--heights"),
+                         masses_kg=parse_axis(masses, name="--masses"),
+                         sexes=tuple(s.strip() for s in sexes.split(",") if s.strip()),
+                         kp=parse_axis(kp, name="--kp"), td_s=parse_axis(td_s, name="--td-s"),
+                         model_mass_error=parse_axis(model_mass_error,
+                                                     name="--model-mass-error"))
+    except SweepError as exc:
+        raise InputError("the sweep's axes", str(exc)) from None
+    settings = _settings(friction_compensation, path_tolerance_deg, rom_margin_deg,
+                         max_saturated_s)
+    if output.exists() and not output.is_dir():
+        raise InputError(str(output), "exists and is not a folder")
+    refs, sources = load_references(references, output, on_rom_violation)
+    cases = build_cases(axes, [r.name for r in refs])
+    definition = {
+        "schema": SCHEMA, "schema_version": SCHEMA_VERSION,
+        "exercises": sources, "axes": axes.to_dict(), "settings": settings.to_dict(),
+        "chunk_size": chunk_size, "cases": len(cases), "traces": traces,
+    }
+    run_sweep(output, refs, cases, settings, definition, execution, resume=resume,
+              traces=traces)
+
+
+def _execution(executor, workers, scheduler, dask_local, chunk_size) -> dict:
+    if chunk_size < 1:
+        raise InputError("--chunk-size", f"must be >= 1, got {chunk_size}")
+    if workers is not None and workers < 1:
+        raise InputError("--workers", f"must be >= 1, got {workers}")
+    if dask_local is not None and dask_local < 1:
+        raise InputError("--dask-local", f"must be >= 1, got {dask_local}")
+    if scheduler is not None and dask_local is not None:
+        raise InputError("--scheduler", "give --scheduler or --dask-local, not both")
+    dask = scheduler is not None or dask_local is not None
+    if executor is None:
+        executor = "dask" if dask else "process"
+    if executor == "dask" and not dask:
+        raise InputError("--executor", "dask needs --scheduler tcp://HOST:8786 or "
+                         "--dask-local N")
+    if executor != "dask" and dask:
+        raise InputError("--executor", f"--scheduler and --dask-local are for dask, not "
+                         f"{executor}")
+    if executor != "process" and workers is not None:
+        raise InputError("--workers", f"is for the process pool, not {executor} (Dask: "
+                         "--dask-local N)")
+    return {"executor": executor, "workers": workers, "scheduler": scheduler,
+            "dask_local": dask_local, "chunk_size": chunk_size}
+
+
+def _settings(friction_compensation, path_tolerance_deg, rom_margin_deg, max_saturated_s):
+    from gonioflow.replay.sweep import SweepError, SweepSettings
+
+    for name, value, low, strict in (("--path-tolerance-deg", path_tolerance_deg, 0.0, True),
+                                     ("--rom-margin-deg", rom_margin_deg, 0.0, False),
+                                     ("--max-saturated-s", max_saturated_s, 0.0, False)):
+        if not (math.isfinite(value) and (value > low if strict else value >= low)):
+            raise InputError(name, f"must be a finite number {'>' if strict else '>='} "
+                             f"{low:g}, got {value:g}")
+    try:
+        return SweepSettings(friction_compensation=friction_compensation,
+                             path_tolerance_deg=path_tolerance_deg,
+                             rom_margin_deg=rom_margin_deg, max_saturated_s=max_saturated_s)
+    except SweepError as exc:
+        raise InputError("the sweep's settings", str(exc)) from None
+
+
+def load_references(paths, output: Path, on_rom_violation: str) -> tuple[list, list[dict]]:
+    """The exercises' references (given files, or the bundled session's) and their sources."""
+    from gonioflow.cli_replay import read_reference_input
+    from gonioflow.replay.sweep import SweepReference
+
+    refs, sources = [], []
+    if not paths:
+        return session_references(output / REFERENCES_DIR, on_rom_violation)
+    for path in paths:
+        if path.suffix.lower() != ".csv":
+            raise InputError(str(path), "is not a Reference CSV (REF.csv, as written by "
+                             "gonioflow reference)")
+        ref = read_reference_input(path)
+        name = path.stem[:-4] if path.stem.endswith("_ref") else path.stem
+        if name in {r.name for r in refs}:
+            raise InputError(str(path), f"a second exercise named {name!r} (names come from "
+                             "the file names)")
+        refs.append(SweepReference(name, ref.time_s, ref.q_d, ref.dq_d, ref.ddq_d,
+                                   tuple(ref.limits)))
+        sources.append({"name": name, "file": str(path),
+                        "sha256": hashlib.sha256(ref.data).hexdigest()})
+    return refs, sources
+
+
+def session_references(folder: Path, on_rom_violation: str) -> tuple[list, list[dict]]:
+    """The bundled session's exercises as references in ``folder`` (a refusal is kept)."""
+    from gonioflow.angles_csv import format_angles_csv
+    from gonioflow.atomic import write_text_atomic
+    from gonioflow.cli import bundled_session
+    from gonioflow.cli_reference import reference as reference_cmd
+    from gonioflow.cli_replay import read_reference_input
+    from gonioflow.filters.conditioning import angles_frame
+    from gonioflow.ingest import read_recording
+    from gonioflow.replay.sweep import SweepReference
+    from gonioflow.synth import exercise
+
+    _, cal, exercises = bundled_session()
+    refs, sources = [], []
+    for path in exercises:
+        name = path.stem.split("_", 1)[1]
+        ex = exercise(name)
+        result = angles_frame(read_recording(path), cal, with_derivatives=True,
+                              cal_source="the bundled session's calibration")
+        angles = folder / f"{path.stem}_angles.csv"
+        ref_csv = folder / f"{path.stem}_ref.csv"
+        write_text_atomic(angles, format_angles_csv(result.frame))
+        args = [str(angles), "--posture", ex.posture, "-o", str(ref_csv),
+                "--on-rom-violation", on_rom_violation]
+        with contextlib.redirect_stdout(io.StringIO()):
+            try:
+                reference_cmd.main(args=args, prog_name="gonioflow reference",
+                                   standalone_mode=False)
+            except InputError as exc:
+                reason = "reference refused: " + exc.what + (f" ({exc.where})" if exc.where
+                                                             else "")
+                click.echo(f"{path.stem}: {reason}", err=True)
+                refs.append(SweepReference.refusal(name, reason))
+                sources.append({"name": name, "file": None, "refused": reason})
+                continue
+        ref = read_reference_input(ref_csv)
+        refs.append(SweepReference(name, ref.time_s, ref.q_d, ref.dq_d, ref.ddq_d,
+                                   tuple(ref.limits)))
+        sources.append({"name": name, "file": str(ref_csv),
+                        "sha256": hashlib.sha256(ref.data).hexdigest(),
+                        "rom_policy": on_rom_violation})
+    return refs, sources
+
+
+def run_sweep(output: Path, refs, cases, settings, definition: dict, execution: dict, *,
+              resume: bool, traces: bool) -> dict:
+    """Plan, run (skipping stored tasks), store and summarize a sweep; its summary."""
+    from gonioflow.replay.executors import ExecutorError, run_tasks
+    from gonioflow.replay.sweep import plan_tasks, run_task
+    from gonioflow.sweep_store import SweepStore
+
+    tasks = plan_tasks(cases, {r.name: r for r in refs}, settings,
+                       chunk_size=execution["chunk_size"], keep_traces=traces)
+    definition = definition | {"tasks": len(tasks)}
+    store = SweepStore.open(output, definition, resume=resume)
+    pending = [i for i in range(len(tasks)) if i not in store.done]
+    done_cases = sum(len(tasks[i].cases) for i in store.done)
+    if resume and not pending and (output / TABLE_CSV).exists():
+        click.echo(f"the sweep in {output} is finished already: nothing to do")
+        summary = json.loads((output / SUMMARY_JSON).read_text(encoding="utf-8"))
+        click.echo(summary["verdict"])
+        return summary
+    where = execution["executor"] + (
+        f", {execution['workers']} workers" if execution["workers"] else "") + (
+        f", Dask at {execution['scheduler']}" if execution["scheduler"] else "") + (
+        f", Dask LocalCluster of {execution['dask_local']}" if execution["dask_local"] else "")
+    click.echo(f"{len(cases)} cases in {len(tasks)} tasks ({where}); "
+               + (f"{done_cases} cases stored already, " if done_cases else "")
+               + f"results stored in {store.results_path}")
+    progress = _Progress(len(cases), done_cases)
+    try:
+        for k, rows in run_tasks(run_task, [tasks[i] for i in pending],
+                                 executor=execution["executor"], workers=execution["workers"],
+                                 scheduler=execution["scheduler"],
+                                 dask_local=execution["dask_local"]):
+            index = pending[k]
+            if traces:
+                _write_traces(output / TRACES_DIR, rows)
+            store.append(index, rows)
+            progress.update(len(rows))
+    except KeyboardInterrupt:
+        progress.close()
+        stored = sum(len(r) for r in store.done.values())
+        click.echo(f"interrupted: {stored} of {len(cases)} cases stored in {output}; run the "
+                   "same command with --resume to finish", err=True)
+        sys.exit(130)
+    except ExecutorError as exc:
+        progress.close()
+        raise InputError(str(output), f"the sweep could not run: {exc}") from None
+    progress.close()
+    return write_outputs(output, store.rows(), definition, settings)
+
+
+def write_outputs(output: Path, rows: list[dict], definition: dict, settings) -> dict:
+    """The table (CSV, Parquet), summary, heat maps and report of a finished sweep."""
+    import pandas as pd
+
+    from gonioflow import __version__
+    from gonioflow.atomic import atomic_path, write_bytes_atomic, write_text_atomic
+    from gonioflow.replay.sweep_report import report_html, sweep_pngs
+    from gonioflow.replay.sweep_summary import summarize_sweep
+
+    table = pd.DataFrame(rows)
+    table = table[[c for c in sweep_columns() if c in table.columns]]
+    write_text_atomic(output / TABLE_CSV, table.to_csv(index=False))
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        click.echo(f"{TABLE_PARQUET} not written: pip install 'gonioflow[parquet]' for it",
+                   err=True)
+    else:
+        with atomic_path(output / TABLE_PARQUET) as tmp:
+            table.to_parquet(tmp, index=False)
+    summary = summarize_sweep(table, path_tolerance_deg=settings.path_tolerance_deg)
+    write_text_atomic(output / SUMMARY_JSON, json.dumps(summary, indent=2) + "\n")
+    images = sweep_pngs(table)
+    for name, png in images.items():
+        write_bytes_atomic(output / f"{name}.png", png)
+    provenance = {"sweep": definition, "gonioflow_version": __version__,
+                  "outputs": {"table": TABLE_CSV, "summary": SUMMARY_JSON}}
+    write_text_atomic(output / REPORT_HTML, report_html(summary, table, images,
+                                                        provenance=provenance))
+    click.echo(f"table: {output / TABLE_CSV}; report: {(output / REPORT_HTML).resolve()}")
+    click.echo(summary["verdict"])
+    if not summary["safe"]:
+        sys.exit(1)
+    return summary
+
+
+def sweep_columns() -> list[str]:
+    """The table's columns, in order (see docs/sweep.md)."""
+    from gonioflow.replay.supervisor import JOINTS
+    from gonioflow.replay.sweep import JOINT_KEYS
+
+    return (["case_id", "exercise", "height_m", "mass_kg", "sex", "kp", "td_s",
+             "model_mass_error", "in_design_range", "status", "stop_reason", "stop_joint",
+             "stop_time_s", "failure", "ticks", "reference_ticks", "duration_s", "substeps"]
+            + [f"{j}_{k}" for j in JOINTS for k in JOINT_KEYS] + ["saturated_ticks_any_motor"])
+
+
+def _write_traces(folder: Path, rows: list[dict]) -> None:
+    from gonioflow.atomic import write_text_atomic
+    from gonioflow.replay.report import trace_csv
+
+    for row in rows:
+        result = row.pop("_trace", None)
+        if result is not None:
+            write_text_atomic(folder / f"case_{row['case_id']:06d}.csv", trace_csv(result))
+
+
+class _Progress:
+    """Cases done, rate and time left, on one line of stderr (a line per 10 % if not a tty)."""
+
+    def __init__(self, total: int, done: int) -> None:
+        self.total, self.done, self.start_done = total, done, done
+        self.start = time.monotonic()
+        self.tty = sys.stderr.isatty()
+        self.shown = -1
+
+    def update(self, n: int) -> None:
+        self.done += n
+        elapsed = time.monotonic() - self.start
+        rate = (self.done - self.start_done) / elapsed if elapsed > 0 else 0.0
+        left = (self.total - self.done) / rate if rate > 0 else math.inf
+        pct = 100.0 * self.done / self.total if self.total else 100.0
+        text = (f"{self.done}/{self.total} cases ({pct:.0f} %), {rate:.1f} cases/s, "
+                + (f"about {_duration(left)} left" if math.isfinite(left) else "..."))
+        if self.tty:
+            click.echo("\r" + text.ljust(70), nl=False, err=True)
+        elif int(pct // 10) != self.shown:
+            self.shown = int(pct // 10)
+            click.echo(text, err=True)
+
+    def close(self) -> None:
+        if self.tty:
+            click.echo("", err=True)
+
+
+def _duration(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 60} min {s % 60:02d} s" if s >= 60 else f"{s} s"

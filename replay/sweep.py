@@ -1,0 +1,471 @@
+"""Design-range sweeps: every subject, exercise, gain and model error as a case; one row each.
+
+A sweep is the product of its axes (:class:`SweepAxes`): subject height and body mass (the
+Nukawa robot's design range, 1.44-1.85 m and up to 85 kg, by default 1.44-1.85 m and 50-100 kg
+to see past it), the segment table's column (``average``, ``male``, ``female``), the
+controller's gains ``kp`` and ``td_s``, and the controller's model error
+``model_mass_error`` (the controller's masses are the plant's times ``1 + error``: 0.2 is a
+controller that thinks the leg and robot 20 % heavier, as ``gonioflow replay
+--model-mass-error``), for each exercise reference. Each case builds the subject's plant
+(:meth:`~gonioflow.sim.model.NukawaModel.from_subject`), its controller, replays the exercise
+under the safety supervisor and keeps the scores as one row of a tidy table
+(:func:`case_row`; columns in ``docs/sweep.md``).
+
+Cases are grouped into tasks (:func:`plan_tasks`): consecutive cases of one exercise, at most
+``chunk_size`` of them, replayed together by :func:`~gonioflow.replay.batch_loop.replay_many`.
+The grouping depends only on the cases and the chunk size, never on the executor or the number
+of workers, and a case's numbers do not depend on its batch, so every executor gives the same
+table. A case that cannot run (a reference refused before replay, a subject that is not a
+person) is a row with ``status = "failed"`` and its reason; the sweep goes on.
+
+Examples
+--------
+>>> import numpy as np
+>>> t = np.arange(26) * 0.02
+>>> q = np.tile(np.radians([0.0, 0.0, 90.0]), (26, 1))
+>>> ref = SweepReference("hold", t, q, 0 * q, 0 * q)
+>>> axes = SweepAxes(heights_m=(1.5, 1.8), masses_kg=(60.0,))
+>>> cases = build_cases(axes, ["hold"])
+>>> [(c.case_id, c.height_m) for c in cases]
+[(0, 1.5), (1, 1.8)]
+>>> rows = run_task(SweepTask(ref, tuple(cases), SweepSettings()))
+>>> [(r["status"], r["hip_max_abs_error_deg"] < 1e-6) for r in rows]
+[('completed', True), ('completed', True)]
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from gonioflow.replay.batch_loop import replay_many
+from gonioflow.replay.loop import ReplayError
+from gonioflow.replay.scores import scores
+from gonioflow.replay.supervisor import (
+    DEFAULT_MAX_SATURATED_S,
+    DEFAULT_PATH_TOLERANCE_DEG,
+    DEFAULT_ROM_MARGIN_DEG,
+    JOINTS,
+    Supervisor,
+)
+from gonioflow.sim.controller import ComputedTorqueController
+from gonioflow.sim.errors import SimInputError
+from gonioflow.sim.model import (
+    DESIGN_HEIGHT_RANGE_M,
+    DESIGN_MAX_MASS_KG,
+    TABLE1_KP,
+    TABLE1_TD_S,
+    TABLE1_TORQUE_LIMITS_NM,
+    NukawaModel,
+)
+
+DEFAULT_HEIGHTS = "1.44:1.85:0.01"
+DEFAULT_MASSES = "50:100:2"
+DEFAULT_CHUNK_SIZE = 384
+SEXES = ("average", "male", "female")
+STATUSES = ("completed", "stopped", "failed")
+#: The per-joint score keys of a row (``{joint}_{key}``), as ``scores.json`` names them.
+JOINT_KEYS = ("normalized_ise_deg2", "ise_deg2_s", "iae_deg_s", "rms_error_deg",
+              "max_abs_error_deg", "lag_s", "torque_max_nm", "torque_min_nm",
+              "torque_limit_nm", "torque_peak_pct_of_limit", "saturated_ticks",
+              "angle_min_deg", "angle_max_deg", "rom_headroom_min_deg", "rom_headroom_max_deg")
+AXIS_COLUMNS = ("exercise", "height_m", "mass_kg", "sex", "kp", "td_s", "model_mass_error")
+MAX_MODEL_MASS_ERROR = 10.0
+
+
+class SweepError(ValueError):
+    """An axis or a setting that makes no sweep (the message says which and why)."""
+
+
+def parse_axis(text: str, *, name: str) -> tuple[float, ...]:
+    """Values of a numeric axis: ``"start:stop:step"`` (stop included), ``"a,b,c"`` or one.
+
+    Values are rounded to 9 decimals so that a step of 0.01 gives 1.45, not 1.4500000000000002.
+
+    Examples
+    --------
+    >>> parse_axis("1.44:1.50:0.02", name="heights")
+    (1.44, 1.46, 1.48, 1.5)
+    >>> parse_axis("150, 200", name="kp")
+    (150.0, 200.0)
+    >>> parse_axis("1:2:0", name="kp")
+    Traceback (most recent call last):
+    ...
+    gonioflow.replay.sweep.SweepError: kp: the step of '1:2:0' must be > 0
+    """
+    text = str(text).strip()
+    try:
+        if ":" in text:
+            parts = [float(p) for p in text.split(":")]
+            if len(parts) != 3:
+                raise SweepError(f"{name}: {text!r} is not start:stop:step")
+            start, stop, step = parts
+            if not all(math.isfinite(v) for v in parts):
+                raise SweepError(f"{name}: {text!r} must be finite numbers")
+            if step <= 0:
+                raise SweepError(f"{name}: the step of {text!r} must be > 0")
+            if stop < start:
+                raise SweepError(f"{name}: {text!r} stops before it starts")
+            count = math.floor((stop - start) / step + 1e-9) + 1
+            if count > 100_000:
+                raise SweepError(f"{name}: {text!r} gives {count} values (at most 100000)")
+            values = [round(start + i * step, 9) for i in range(count)]
+        else:
+            values = [round(float(p), 9) for p in text.split(",") if p.strip()]
+    except ValueError as exc:
+        if isinstance(exc, SweepError):
+            raise
+        raise SweepError(f"{name}: {text!r} is not a number, a list a,b,c or "
+                         "start:stop:step") from None
+    if not values or not all(math.isfinite(v) for v in values):
+        raise SweepError(f"{name}: {text!r} gives no finite value")
+    if len(set(values)) != len(values):
+        raise SweepError(f"{name}: {text!r} repeats a value")
+    return tuple(values)
+
+
+@dataclass(frozen=True)
+class SweepAxes:
+    """The axes of a sweep (exercises apart); a case per combination.
+
+    Examples
+    --------
+    >>> a = SweepAxes()
+    >>> len(a.heights_m), a.heights_m[0], a.heights_m[-1], len(a.masses_kg), a.sexes
+    (42, 1.44, 1.85, 26, ('average',))
+    """
+
+    heights_m: tuple[float, ...] = parse_axis(DEFAULT_HEIGHTS, name="heights")
+    masses_kg: tuple[float, ...] = parse_axis(DEFAULT_MASSES, name="masses")
+    sexes: tuple[str, ...] = ("average",)
+    kp: tuple[float, ...] = (TABLE1_KP,)
+    td_s: tuple[float, ...] = (TABLE1_TD_S,)
+    model_mass_error: tuple[float, ...] = (0.0,)
+
+    def __post_init__(self) -> None:
+        for name in ("heights_m", "masses_kg", "kp", "td_s", "model_mass_error"):
+            values = tuple(float(v) for v in getattr(self, name))
+            low = -1.0 if name == "model_mass_error" else 0.0
+            if not values or not all(math.isfinite(v) and v > low for v in values):
+                raise SweepError(f"{name} must be one or more finite values > {low:g}, got "
+                                 f"{values}")
+            if name == "model_mass_error" and max(values) > MAX_MODEL_MASS_ERROR:
+                raise SweepError(f"model_mass_error is a fraction (0.2 for 20 %), at most "
+                                 f"{MAX_MODEL_MASS_ERROR:g}, got {max(values):g}")
+            object.__setattr__(self, name, values)
+        sexes = tuple(str(s).lower() for s in self.sexes)
+        if not sexes or any(s not in SEXES for s in sexes) or len(set(sexes)) != len(sexes):
+            raise SweepError(f"sexes must be distinct values of {', '.join(SEXES)}, got "
+                             f"{self.sexes}")
+        object.__setattr__(self, "sexes", sexes)
+
+    def to_dict(self) -> dict:
+        """The axes, JSON-ready.
+
+        Examples
+        --------
+        >>> SweepAxes(heights_m=(1.7,), masses_kg=(70,)).to_dict()["masses_kg"]
+        [70.0]
+        """
+        return {k: list(v) for k, v in asdict(self).items()}
+
+
+@dataclass(frozen=True)
+class SweepCase:
+    """One case: an exercise, a subject, the controller's gains and model error.
+
+    Examples
+    --------
+    >>> SweepCase(0, "heel_slide", 1.7, 70.0).in_design_range
+    True
+    >>> SweepCase(1, "heel_slide", 1.7, 90.0).in_design_range
+    False
+    """
+
+    case_id: int
+    exercise: str
+    height_m: float
+    mass_kg: float
+    sex: str = "average"
+    kp: float = TABLE1_KP
+    td_s: float = TABLE1_TD_S
+    model_mass_error: float = 0.0
+
+    @property
+    def in_design_range(self) -> bool:
+        """Whether the subject is one the robot was designed for (1.44-1.85 m, <= 85 kg)."""
+        lo, hi = DESIGN_HEIGHT_RANGE_M
+        return bool(lo <= self.height_m <= hi and self.mass_kg <= DESIGN_MAX_MASS_KG)
+
+
+@dataclass(frozen=True, eq=False)
+class SweepReference:
+    """An exercise's reference as a sweep replays it (or the reason it has none).
+
+    Parameters
+    ----------
+    name : str
+        The exercise's label in the table.
+    time_s, q_rad, dq_rad_s, ddq_rad_s2 : ndarray
+        The reference (as a Reference CSV holds it), ``(N,)`` and ``(N, 3)``.
+    position_limits_rad : three (min, max) pairs, optional
+        Its range of motion per robot joint (the sidecar's ``limits.position_rad``).
+    refused : str, optional
+        Why there is no reference (its cases fail with this reason); the arrays are then
+        ignored.
+
+    Examples
+    --------
+    >>> SweepReference.refusal("leg_press", "the range of motion").refused
+    'the range of motion'
+    """
+
+    name: str
+    time_s: np.ndarray
+    q_rad: np.ndarray
+    dq_rad_s: np.ndarray
+    ddq_rad_s2: np.ndarray
+    position_limits_rad: tuple | None = None
+    refused: str | None = None
+
+    @classmethod
+    def refusal(cls, name: str, reason: str) -> SweepReference:
+        """An exercise without a reference: every case of it fails with ``reason``."""
+        empty = np.zeros((0, 3))
+        return cls(name, np.zeros(0), empty, empty, empty, None, str(reason))
+
+
+@dataclass(frozen=True)
+class SweepSettings:
+    """What every case shares: the supervisor, friction compensation, motor limits.
+
+    Examples
+    --------
+    >>> SweepSettings().to_dict()["path_tolerance_deg"]
+    10.0
+    """
+
+    friction_compensation: bool = False
+    path_tolerance_deg: float = DEFAULT_PATH_TOLERANCE_DEG
+    rom_margin_deg: float = DEFAULT_ROM_MARGIN_DEG
+    max_saturated_s: float = DEFAULT_MAX_SATURATED_S
+    torque_limits_nm: tuple[float, float, float] = TABLE1_TORQUE_LIMITS_NM
+    ts_s: float = 0.02
+    rom_check: bool = True
+
+    def __post_init__(self) -> None:
+        try:
+            Supervisor(None, rom_margin_deg=self.rom_margin_deg,
+                       path_tolerance_deg=self.path_tolerance_deg,
+                       max_saturated_s=self.max_saturated_s, ts_s=self.ts_s)
+        except ValueError as exc:
+            raise SweepError(str(exc)) from None
+        limits = tuple(float(v) for v in self.torque_limits_nm)
+        if len(limits) != 3 or not all(v > 0 and not math.isnan(v) for v in limits):
+            raise SweepError(f"torque_limits_nm must be three values > 0 N m, got {limits}")
+        object.__setattr__(self, "torque_limits_nm", limits)
+
+    def to_dict(self) -> dict:
+        """The settings, JSON-ready."""
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+
+@dataclass(frozen=True, eq=False)
+class SweepTask:
+    """A chunk of cases of one exercise, replayed together (picklable, for any executor).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ref = SweepReference.refusal("x", "no reference")
+    >>> SweepTask(ref, (SweepCase(0, "x", 1.7, 70.0),), SweepSettings()).case_ids
+    (0,)
+    """
+
+    reference: SweepReference
+    cases: tuple[SweepCase, ...]
+    settings: SweepSettings = field(default_factory=SweepSettings)
+    keep_traces: bool = False
+
+    @property
+    def case_ids(self) -> tuple[int, ...]:
+        """The ids of the task's cases."""
+        return tuple(c.case_id for c in self.cases)
+
+
+def build_cases(axes: SweepAxes, exercises) -> list[SweepCase]:
+    """Every combination of the axes for each exercise, numbered from 0 in a fixed order.
+
+    The order is exercise, height, mass, sex, kp, td_s, model_mass_error (the last varies
+    fastest), so that a task holds a band of heights of one exercise.
+
+    Examples
+    --------
+    >>> cs = build_cases(SweepAxes(heights_m=(1.5, 1.6), masses_kg=(60, 70)), ["a", "b"])
+    >>> len(cs), (cs[5].exercise, cs[5].height_m, cs[5].mass_kg)
+    (8, ('b', 1.5, 70.0))
+    """
+    exercises = [str(e) for e in exercises]
+    if not exercises or len(set(exercises)) != len(exercises):
+        raise SweepError(f"need one or more exercises with distinct names, got {exercises}")
+    out = []
+    for ex in exercises:
+        for h in axes.heights_m:
+            for m in axes.masses_kg:
+                for s in axes.sexes:
+                    for kp in axes.kp:
+                        for td in axes.td_s:
+                            for mm in axes.model_mass_error:
+                                out.append(SweepCase(len(out), ex, h, m, s, kp, td, mm))
+    return out
+
+
+def plan_tasks(cases, references: dict, settings: SweepSettings, *,
+               chunk_size: int = DEFAULT_CHUNK_SIZE, keep_traces: bool = False
+               ) -> list[SweepTask]:
+    """The cases grouped into tasks: per exercise, near-equal runs of at most ``chunk_size``.
+
+    Examples
+    --------
+    >>> ref = SweepReference.refusal("a", "none")
+    >>> cs = build_cases(SweepAxes(heights_m=(1.5, 1.6, 1.7), masses_kg=(60, 70)), ["a"])
+    >>> [t.case_ids for t in plan_tasks(cs, {"a": ref}, SweepSettings(), chunk_size=4)]
+    [(0, 1, 2), (3, 4, 5)]
+    """
+    if int(chunk_size) < 1:
+        raise SweepError(f"chunk_size must be >= 1, got {chunk_size}")
+    by_exercise: dict[str, list[SweepCase]] = {}
+    for c in cases:
+        by_exercise.setdefault(c.exercise, []).append(c)
+    tasks = []
+    for ex, group in by_exercise.items():
+        if ex not in references:
+            raise SweepError(f"no reference for exercise {ex!r}")
+        parts = math.ceil(len(group) / int(chunk_size))
+        bounds = np.linspace(0, len(group), parts + 1).round().astype(int)
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+            tasks.append(SweepTask(references[ex], tuple(group[a:b]), settings, keep_traces))
+    return tasks
+
+
+def case_models(case: SweepCase, settings: SweepSettings
+                ) -> tuple[NukawaModel, ComputedTorqueController]:
+    """The plant and the controller of a case (warnings about the design range silenced).
+
+    Examples
+    --------
+    >>> plant, ctrl = case_models(SweepCase(0, "x", 1.7, 70.0, model_mass_error=0.2),
+    ...                           SweepSettings())
+    >>> round(ctrl.model.masses_kg[0] / plant.masses_kg[0], 6)
+    1.2
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plant = NukawaModel.from_subject(height_m=case.height_m, mass_kg=case.mass_kg,
+                                         sex=case.sex,
+                                         torque_limits_nm=settings.torque_limits_nm)
+    model = (plant if case.model_mass_error == 0.0
+             else plant.scaled(mass=1.0 + case.model_mass_error))
+    ctrl = ComputedTorqueController(model, kp=case.kp, td_s=case.td_s, ts_s=settings.ts_s,
+                                    torque_limits_nm=settings.torque_limits_nm,
+                                    friction_compensation=settings.friction_compensation)
+    return plant, ctrl
+
+
+def run_task(task: SweepTask) -> list[dict]:
+    """Replay a task's cases; one row per case (:func:`case_row`), failures included.
+
+    With ``keep_traces`` each row also holds ``"_trace"``: the case's
+    :class:`~gonioflow.replay.loop.ReplayResult` (the caller writes it and drops the key).
+
+    Examples
+    --------
+    >>> ref = SweepReference.refusal("leg_press", "refused: out of the range of motion")
+    >>> rows = run_task(SweepTask(ref, (SweepCase(0, "leg_press", 1.7, 70.0),)))
+    >>> rows[0]["status"], rows[0]["failure"]
+    ('failed', 'refused: out of the range of motion')
+    """
+    ref = task.reference
+    if ref.refused is not None:
+        return [case_row(c, None, failure=ref.refused) for c in task.cases]
+    rows: dict[int, dict] = {}
+    runnable, plants, ctrls = [], [], []
+    for c in task.cases:
+        try:
+            plant, ctrl = case_models(c, task.settings)
+        except SimInputError as exc:
+            rows[c.case_id] = case_row(c, None, failure=f"model: {exc}")
+            continue
+        runnable.append(c)
+        plants.append(plant)
+        ctrls.append(ctrl)
+    if runnable:
+        s = task.settings
+        limits = ref.position_limits_rad if s.rom_check else None
+        sup = Supervisor(limits, rom_margin_deg=s.rom_margin_deg,
+                         path_tolerance_deg=s.path_tolerance_deg,
+                         max_saturated_s=s.max_saturated_s, ts_s=s.ts_s)
+        try:
+            results = replay_many(ref.time_s, ref.q_rad, ref.dq_rad_s, ref.ddq_rad_s2,
+                                  plants=plants, controllers=ctrls, supervisor=sup)
+        except (ReplayError, SimInputError) as exc:
+            results = [None] * len(runnable)
+            failure = f"replay: {exc}"
+        else:
+            failure = None
+        for c, p, r in zip(runnable, plants, results, strict=True):
+            row = case_row(c, r, position_limits_rad=ref.position_limits_rad,
+                           substeps=_substeps(p, s.ts_s), failure=failure)
+            if task.keep_traces and r is not None:
+                row["_trace"] = r
+            rows[c.case_id] = row
+    return [rows[c.case_id] for c in task.cases]
+
+
+def _substeps(plant: NukawaModel, ts_s: float) -> int:
+    from gonioflow.sim.integrate import substeps_for
+
+    return substeps_for(plant, ts_s)
+
+
+def case_row(case: SweepCase, result, *, position_limits_rad=None, substeps: int | None = None,
+             failure: str | None = None) -> dict:
+    """The table row of a case: its axes, its outcome and every score (NaN if it failed).
+
+    Examples
+    --------
+    >>> row = case_row(SweepCase(3, "x", 1.7, 90.0), None, failure="no reference")
+    >>> row["case_id"], row["status"], row["in_design_range"], math.isnan(row["hip_lag_s"])
+    (3, 'failed', False, True)
+    """
+    row: dict = {"case_id": case.case_id, "exercise": case.exercise,
+                 "height_m": case.height_m, "mass_kg": case.mass_kg, "sex": case.sex,
+                 "kp": case.kp, "td_s": case.td_s, "model_mass_error": case.model_mass_error,
+                 "in_design_range": case.in_design_range}
+    nan = float("nan")
+    if result is None:
+        row |= {"status": "failed", "stop_reason": None, "stop_joint": None,
+                "stop_time_s": nan, "failure": failure or "not replayed", "ticks": 0,
+                "reference_ticks": 0, "duration_s": nan, "substeps": substeps or 0}
+        row |= {f"{j}_{k}": nan for j in JOINTS for k in JOINT_KEYS}
+        row["saturated_ticks_any_motor"] = 0
+        return row
+    sc = scores(result, position_limits_rad=position_limits_rad)
+    stop = result.stop
+    row |= {"status": "completed" if stop is None else "stopped",
+            "stop_reason": None if stop is None else stop.reason,
+            "stop_joint": None if stop is None else stop.joint,
+            "stop_time_s": nan if stop is None else float(stop.time_s), "failure": None,
+            "ticks": result.n_ticks, "reference_ticks": result.reference_ticks,
+            "duration_s": sc["duration_s"], "substeps": substeps or 0}
+    for j in JOINTS:
+        js = sc["joints"][j]
+        peak = max(abs(js["torque_max_nm"]), abs(js["torque_min_nm"]))
+        lim = js["torque_limit_nm"]
+        js = js | {"torque_peak_pct_of_limit": None if lim is None else 100.0 * peak / lim}
+        row |= {f"{j}_{k}": (nan if js[k] is None else js[k]) for k in JOINT_KEYS}
+    row["saturated_ticks_any_motor"] = sc["saturated_ticks_any_motor"]
+    return row

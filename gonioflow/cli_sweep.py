@@ -41,6 +41,9 @@ def axis_options(func):
                      help="Body masses, kg (the robot was designed for up to 85 kg)."),
         click.option("--sex", "sexes", default="average", show_default=True,
                      help="Segment tables' column(s): average, male, female (comma list)."),
+        click.option("--foot-link-m", type=float, default=None,
+                     help="Every subject's foot link length, m [default: Table 3's 4.25 % of "
+                          "height; Table 1's robot has 0.3278]."),
         click.option("--friction-compensation", is_flag=True,
                      help="Add kfr * qd to the control law (the paper's law has none)."),
         click.option("--path-tolerance-deg", type=float, default=10.0, show_default=True,
@@ -82,9 +85,9 @@ def axis_options(func):
 @click.option("--resume", is_flag=True, help="Continue the interrupted sweep in the folder.")
 @click.option("--traces", is_flag=True, help="Also write each case's trace.csv (traces/).")
 def sweep(references: tuple[Path, ...], output: Path, heights: str, masses: str, sexes: str,
-          friction_compensation: bool, path_tolerance_deg: float, rom_margin_deg: float,
-          max_saturated_s: float, on_rom_violation: str, executor: str | None,
-          workers: int | None, scheduler: str | None, dask_local: int | None,
+          foot_link_m: float | None, friction_compensation: bool, path_tolerance_deg: float,
+          rom_margin_deg: float, max_saturated_s: float, on_rom_violation: str,
+          executor: str | None, workers: int | None, scheduler: str | None, dask_local: int | None,
           chunk_size: int, kp: str, td_s: str, model_mass_error: str, resume: bool,
           traces: bool) -> None:
     """Replay each exercise for every subject, gain and model error; summarize where it fails.
@@ -99,7 +102,7 @@ def sweep(references: tuple[Path, ...], output: Path, heights: str, masses: str,
     """
     from gonioflow.replay.sweep import SweepAxes, SweepError, build_cases, parse_axis
 
-    execution = _execution(executor, workers, scheduler, dask_local, chunk_size)
+    execution = execution_from_options(executor, workers, scheduler, dask_local, chunk_size)
     try:
         axes = SweepAxes(heights_m=parse_axis(heights, name="--heights"),
                          masses_kg=parse_axis(masses, name="--masses"),
@@ -109,8 +112,8 @@ def sweep(references: tuple[Path, ...], output: Path, heights: str, masses: str,
                                                      name="--model-mass-error"))
     except SweepError as exc:
         raise InputError("the sweep's axes", str(exc)) from None
-    settings = _settings(friction_compensation, path_tolerance_deg, rom_margin_deg,
-                         max_saturated_s)
+    settings = settings_from_options(friction_compensation, path_tolerance_deg, rom_margin_deg,
+                         max_saturated_s, foot_link_m)
     if output.exists() and not output.is_dir():
         raise InputError(str(output), "exists and is not a folder")
     refs, sources = load_references(references, output, on_rom_violation)
@@ -124,7 +127,8 @@ def sweep(references: tuple[Path, ...], output: Path, heights: str, masses: str,
               traces=traces)
 
 
-def _execution(executor, workers, scheduler, dask_local, chunk_size) -> dict:
+def execution_from_options(executor, workers, scheduler, dask_local, chunk_size) -> dict:
+    """How to run the tasks, from the command's options, or a one-line refusal."""
     if chunk_size < 1:
         raise InputError("--chunk-size", f"must be >= 1, got {chunk_size}")
     if workers is not None and workers < 1:
@@ -149,7 +153,9 @@ def _execution(executor, workers, scheduler, dask_local, chunk_size) -> dict:
             "dask_local": dask_local, "chunk_size": chunk_size}
 
 
-def _settings(friction_compensation, path_tolerance_deg, rom_margin_deg, max_saturated_s):
+def settings_from_options(friction_compensation, path_tolerance_deg, rom_margin_deg,
+                          max_saturated_s, foot_link_m):
+    """The sweep's settings from the command's options, or a one-line refusal."""
     from gonioflow.replay.sweep import SweepError, SweepSettings
 
     for name, value, low, strict in (("--path-tolerance-deg", path_tolerance_deg, 0.0, True),
@@ -161,7 +167,8 @@ def _settings(friction_compensation, path_tolerance_deg, rom_margin_deg, max_sat
     try:
         return SweepSettings(friction_compensation=friction_compensation,
                              path_tolerance_deg=path_tolerance_deg,
-                             rom_margin_deg=rom_margin_deg, max_saturated_s=max_saturated_s)
+                             rom_margin_deg=rom_margin_deg, max_saturated_s=max_saturated_s,
+                             foot_link_m=foot_link_m)
     except SweepError as exc:
         raise InputError("the sweep's settings", str(exc)) from None
 

@@ -240,7 +240,10 @@ class SweepReference:
 
 @dataclass(frozen=True)
 class SweepSettings:
-    """What every case shares: the supervisor, friction compensation, motor limits.
+    """What every case shares: the supervisor, friction compensation, motor limits, the foot.
+
+    ``foot_link_m`` replaces Table 3's foot (4.25 % of height) by a fixed foot link length in
+    every subject's plant (:meth:`~gonioflow.sim.model.NukawaModel.from_subject`).
 
     Examples
     --------
@@ -255,6 +258,7 @@ class SweepSettings:
     torque_limits_nm: tuple[float, float, float] = TABLE1_TORQUE_LIMITS_NM
     ts_s: float = 0.02
     rom_check: bool = True
+    foot_link_m: float | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -267,6 +271,9 @@ class SweepSettings:
         if len(limits) != 3 or not all(v > 0 and not math.isnan(v) for v in limits):
             raise SweepError(f"torque_limits_nm must be three values > 0 N m, got {limits}")
         object.__setattr__(self, "torque_limits_nm", limits)
+        if self.foot_link_m is not None and not (math.isfinite(self.foot_link_m)
+                                                 and self.foot_link_m > 0):
+            raise SweepError(f"foot_link_m must be a length > 0 m, got {self.foot_link_m}")
 
     def to_dict(self) -> dict:
         """The settings, JSON-ready."""
@@ -366,7 +373,8 @@ def case_models(case: SweepCase, settings: SweepSettings
         warnings.simplefilter("ignore")
         plant = NukawaModel.from_subject(height_m=case.height_m, mass_kg=case.mass_kg,
                                          sex=case.sex,
-                                         torque_limits_nm=settings.torque_limits_nm)
+                                         torque_limits_nm=settings.torque_limits_nm,
+                                         foot_link_m=settings.foot_link_m)
     model = (plant if case.model_mass_error == 0.0
              else plant.scaled(mass=1.0 + case.model_mass_error))
     ctrl = ComputedTorqueController(model, kp=case.kp, td_s=case.td_s, ts_s=settings.ts_s,

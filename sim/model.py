@@ -214,13 +214,17 @@ class NukawaModel:
     def from_subject(cls, *, height_m: float, mass_kg: float, sex: str = "average",
                      robot_masses_kg=ROBOT_LINK_MASSES_KG, g: float = TABLE1_G,
                      kfr=TABLE1_FRICTION,
-                     torque_limits_nm=TABLE1_TORQUE_LIMITS_NM) -> NukawaModel:
+                     torque_limits_nm=TABLE1_TORQUE_LIMITS_NM,
+                     foot_link_m: float | None = None) -> NukawaModel:
         """Parameters for a subject: segment lengths (Table 3) and masses (Table 2) plus the robot.
 
         ``L_i = height_m * length% / 100`` and ``m_ip = mass_kg * mass% / 100`` for thigh,
         shank and foot, from the ``sex`` column (``"male"``, ``"female"`` or ``"average"``).
         Note that Table 3's foot (4.25 % of height, 7.9 cm at 1.85 m) is far shorter than
         Table 1's ``L3 = 0.3278 m``: the tables do not say what the robot's foot link is.
+        ``foot_link_m`` replaces Table 3's foot length by a fixed link length (for instance
+        Table 1's 0.3278 m); with the short foot and the robot's 11 kg at its end, the ankle
+        is dominated by friction (time constant about 1 ms, far below the 20 ms period).
 
         Warns
         -----
@@ -240,6 +244,8 @@ class NukawaModel:
         [0.4233, 0.4369, 0.07225]
         >>> [round(v, 6) for v in m.subject_masses_kg]
         [10.346, 3.367, 0.903]
+        >>> NukawaModel.from_subject(height_m=1.7, mass_kg=70, foot_link_m=0.3278).lengths_m[2]
+        0.3278
         >>> import warnings
         >>> with warnings.catch_warnings(record=True) as caught:
         ...     warnings.simplefilter("always")
@@ -269,9 +275,12 @@ class NukawaModel:
             warnings.warn(f"body mass {mass:g} kg is over 85 kg, the most the Nukawa robot was "
                           "designed for", DesignRangeWarning, stacklevel=2)
         lengths = tuple(height * p / 100.0 for p in SEGMENT_LENGTH_PCT[key])
+        if foot_link_m is not None:
+            lengths = (*lengths[:2], _positive(foot_link_m, "foot_link_m", "m"))
         masses = tuple(mass * p / 100.0 for p in SEGMENT_MASS_PCT[key])
         return cls(lengths, masses, robot_masses_kg, g, kfr, torque_limits_nm,
-                   source=f"subject {height:g} m, {mass:g} kg, {key} (Tables 2 and 3)")
+                   source=f"subject {height:g} m, {mass:g} kg, {key} (Tables 2 and 3)"
+                   + ("" if foot_link_m is None else f", foot link {lengths[2]:g} m"))
 
     def scaled(self, *, mass: float = 1.0, length: float = 1.0) -> NukawaModel:
         """A copy with every mass (subject and robot) and/or every length scaled.

@@ -276,3 +276,14 @@ def test_implausibly_small_subjects_are_refused(height, mass):
 
     with pytest.raises(SimInputError):
         NukawaModel.from_subject(height_m=height, mass_kg=mass, sex="average")
+
+
+def test_from_subject_foot_link_replaces_table3_foot_only():
+    base = NukawaModel.from_subject(height_m=1.7, mass_kg=70)
+    long = NukawaModel.from_subject(height_m=1.7, mass_kg=70, foot_link_m=0.3278)
+    assert long.lengths_m[:2] == base.lengths_m[:2]
+    assert long.lengths_m[2] == 0.3278 and base.lengths_m[2] == pytest.approx(1.7 * 0.0425)
+    assert long.subject_masses_kg == base.subject_masses_kg
+    assert "foot link 0.3278 m" in long.source
+    with pytest.raises(SimInputError, match="foot_link_m"):
+        NukawaModel.from_subject(height_m=1.7, mass_kg=70, foot_link_m=0.0)

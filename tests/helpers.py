@@ -70,3 +70,25 @@ def heel_slide_reference_csv(folder: Path) -> Path:
         main(["reference", str(angles), "--posture", "reclined", "-o", str(out)])
     assert exc.value.code == 0
     return out
+
+
+def short_reference_csv(folder: Path, *, name: str = "short", seconds: float = 1.5) -> Path:
+    """``gonioflow reference`` of a short made-up knee bend (reclined), into ``folder``."""
+    import numpy as np
+    import pandas as pd
+
+    from gonioflow.angles_csv import format_angles_csv
+    from gonioflow.cli import main
+
+    t = np.arange(0.0, seconds + 1e-9, 0.02)
+    s = np.sin(np.pi * t / seconds) ** 2
+    frame = pd.DataFrame({"time_s": t, "hip_flexion_deg": 40.0 + 8.0 * s,
+                          "knee_flexion_deg": 60.0 + 20.0 * s,
+                          "ankle_dorsiflexion_deg": -10.0 + 5.0 * s})
+    angles = folder / f"{name}_angles.csv"
+    angles.write_text(format_angles_csv(frame))
+    out = folder / f"{name}_ref.csv"
+    with pytest.raises(SystemExit) as exc:
+        main(["reference", str(angles), "--posture", "reclined", "-o", str(out)])
+    assert exc.value.code == 0
+    return out

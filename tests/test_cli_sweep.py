@@ -1,0 +1,184 @@
+"""gonioflow sweep end to end: executors agree, resume after Ctrl-C, worst cases, refusals."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+from helpers import short_reference_csv
+
+from gonioflow.cli import main
+from gonioflow.cli_replay import read_reference_input
+from gonioflow.replay import SimPlant, Supervisor, replay, scores
+from gonioflow.replay.sweep import SweepCase, SweepSettings, case_models
+
+FAST = ["--foot-link-m", "0.3278", "--friction-compensation"]
+GRID = ["--heights", "1.44:1.85:0.1", "--masses", "50,85,100"]
+
+
+@pytest.fixture(scope="module")
+def refs(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("refs")
+    return [short_reference_csv(folder, name="bend"),
+            short_reference_csv(folder, name="slow", seconds=2.5)]
+
+
+def _sweep(args, capsys=None):
+    with pytest.raises(SystemExit) as exc:
+        main(["sweep", *map(str, args)])
+    out = capsys.readouterr() if capsys is not None else None
+    return exc.value.code, out
+
+
+def test_serial_process_and_dask_give_identical_tables(refs, tmp_path, capsys):
+    pytest.importorskip("distributed")
+    tables = {}
+    for name, extra in [("serial", ["--executor", "serial"]),
+                        ("process", ["--executor", "process", "--workers", "2"]),
+                        ("dask", ["--dask-local", "2"])]:
+        code, out = _sweep([*refs, "-o", tmp_path / name, *GRID, *FAST, "--chunk-size", "4",
+                            *extra], capsys)
+        assert code == 0, out.err
+        assert "safe: every case of 2 exercises" in out.out
+        tables[name] = (tmp_path / name / "sweep.csv").read_bytes()
+    assert tables["serial"] == tables["process"] == tables["dask"]
+    table = pd.read_csv(tmp_path / "serial" / "sweep.csv")
+    assert len(table) == 2 * 5 * 3 and list(table["case_id"]) == list(range(30))
+    assert set(table["status"]) == {"completed"}
+    # the chunk size groups cases differently (arrays or floats): the same numbers
+    code, _ = _sweep([*refs, "-o", tmp_path / "chunk", *GRID, *FAST, "--chunk-size", "15",
+                      "--executor", "serial"], capsys)
+    other = pd.read_csv(tmp_path / "chunk" / "sweep.csv")
+    num = table.select_dtypes("number").columns
+    np.testing.assert_allclose(other[num].to_numpy(float), table[num].to_numpy(float),
+                               rtol=1e-12, atol=1e-12)
+    for f in ("sweep.parquet", "summary.json", "report.html", "bend_torque_pct_of_limit.png"):
+        assert (tmp_path / "serial" / f).is_file()
+    parquet = pd.read_parquet(tmp_path / "serial" / "sweep.parquet")
+    assert list(parquet.columns) == list(table.columns)
+    assert np.array_equal(parquet[num].to_numpy(float), table[num].to_numpy(float),
+                          equal_nan=True)                       # CSV floats are exact too
+    text = [c for c in table.columns if c not in num]
+    assert parquet[text].fillna("").astype(str).equals(table[text].fillna("").astype(str))
+
+
+def test_resume_after_ctrl_c_gives_the_uninterrupted_table(refs, tmp_path, capsys):
+    args = [*map(str, refs), *GRID, "--masses", "50:100:10", *FAST, "--chunk-size", "2"]
+    code, _ = _sweep([*args, "-o", tmp_path / "whole", "--executor", "serial"], capsys)
+    assert code == 0
+    out = tmp_path / "cut"
+    cmd = [sys.executable, "-m", "gonioflow.cli", "sweep", *args, "-o", str(out),
+           "--executor", "process", "--workers", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    results = out / "results.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if results.exists() and results.read_text().count("\n") >= 3:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the sweep finished before it could be interrupted"
+    os.killpg(proc.pid, signal.SIGINT)                      # Ctrl-C: the whole process group
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert "interrupted:" in stderr and "--resume" in stderr and "Traceback" not in stderr
+    stored = results.read_text().count("\n")
+    assert 3 <= stored < 30 and not (out / "sweep.csv").exists()
+    code, res = _sweep([*args, "-o", out, "--resume", "--executor", "serial"], capsys)
+    assert code == 0, res.err
+    assert f"{sum(len(json.loads(x)['rows']) for x in results.read_text().splitlines()[:stored])}"\
+        " cases stored already" in res.out
+    assert (out / "sweep.csv").read_bytes() == (tmp_path / "whole" / "sweep.csv").read_bytes()
+    code, res = _sweep([*args, "-o", out, "--resume"], capsys)     # finished: nothing to do
+    assert code == 0 and "finished already" in res.out
+
+
+def test_worst_cases_agree_with_replaying_them_alone(refs, tmp_path, capsys):
+    out = tmp_path / "w"
+    code, _ = _sweep([refs[0], "-o", out, *GRID, *FAST, "--kp", "100,150",
+                      "--model-mass-error", "-0.2,0.2", "--executor", "serial"], capsys)
+    assert code in (0, 1)                                   # 1: not safe, outputs written
+    summary = json.loads((out / "summary.json").read_text())
+    table = pd.read_csv(out / "sweep.csv").set_index("case_id")
+    ref = read_reference_input(refs[0])
+    settings = SweepSettings(friction_compensation=True, foot_link_m=0.3278)
+    checked = 0
+    for joint, motor in summary["exercises"]["bend"]["all"]["motors"].items():
+        for key, column in (("worst_torque_peak", "torque_peak_pct_of_limit"),
+                            ("worst_normalized_ise", "normalized_ise_deg2")):
+            w = motor[key]
+            row = table.loc[w["case_id"]]
+            case = SweepCase(int(w["case_id"]), "bend", row["height_m"], row["mass_kg"],
+                             row["sex"], row["kp"], row["td_s"], row["model_mass_error"])
+            plant, ctrl = case_models(case, settings)
+            res = replay(ref.time_s, ref.q_d, ref.dq_d, ref.ddq_d, plant=SimPlant(plant),
+                         controller=ctrl, supervisor=Supervisor(ref.limits))
+            js = scores(res, position_limits_rad=ref.limits)["joints"][joint]
+            alone = (100 * max(abs(js["torque_max_nm"]), abs(js["torque_min_nm"]))
+                     / js["torque_limit_nm"] if column.startswith("torque") else js[column])
+            assert w[column] == pytest.approx(alone, rel=1e-9)
+            # and it is the worst of the table: no other case of the set beats it
+            assert alone == pytest.approx(table[f"{joint}_{column}"].max(), rel=1e-9)
+            checked += 1
+    assert checked == 6
+
+
+def test_bundled_session_sweep_records_refusals_and_is_not_safe(tmp_path, capsys):
+    code, out = _sweep(["-o", tmp_path / "s", "--heights", "1.7", "--masses", "70",
+                        "--executor", "serial"], capsys)
+    assert code == 1                                   # NOT safe: outputs written, exit 1
+    assert out.out.strip().splitlines()[-1].startswith("NOT safe")
+    table = pd.read_csv(tmp_path / "s" / "sweep.csv")
+    assert len(table) == 6
+    failed = table[table["status"] == "failed"]
+    assert sorted(failed["exercise"]) == ["resisted_hamstring_flexion",
+                                          "resisted_quadriceps_extension"]
+    assert failed["failure"].str.startswith("reference refused: ").all()
+    assert (tmp_path / "s" / "references" / "06_heel_slide_ref.csv").is_file()
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--heights", "1.9:1.5:0.1"], "stops before it starts"),
+    (["--masses", "x"], "not a number"),
+    (["--sex", "other"], "sexes"),
+    (["--workers", "0"], "--workers: must be >= 1"),
+    (["--executor", "dask"], "needs --scheduler"),
+    (["--scheduler", "tcp://x:1", "--dask-local", "2"], "not both"),
+    (["--path-tolerance-deg", "0"], "--path-tolerance-deg"),
+    (["--foot-link-m", "-1"], "foot_link_m"),
+    (["--chunk-size", "0"], "--chunk-size"),
+])
+def test_bad_options_are_one_line_refusals(refs, tmp_path, capsys, extra, message):
+    code, out = _sweep([refs[0], "-o", tmp_path / "x", *extra], capsys)
+    assert code == 2
+    assert out.err.startswith("error: ") and message in out.err
+    assert len(out.err.strip().splitlines()) == 1 and not (tmp_path / "x").exists()
+
+
+def test_existing_sweep_missing_reference_and_unreachable_scheduler(refs, tmp_path, capsys):
+    one = ["--heights", "1.7", "--masses", "70", *FAST, "--executor", "serial"]
+    assert _sweep([refs[0], "-o", tmp_path / "a", *one], capsys)[0] == 0
+    code, out = _sweep([refs[0], "-o", tmp_path / "a", *one], capsys)
+    assert code == 2 and "a sweep is already here" in out.err
+    code, out = _sweep([tmp_path / "nope.csv", "-o", tmp_path / "b", *one], capsys)
+    assert code == 2 and "nope.csv" in out.err and not (tmp_path / "b").exists()
+    pytest.importorskip("distributed")
+    start = time.monotonic()
+    code, out = _sweep([refs[0], "-o", tmp_path / "c", "--heights", "1.7", "--masses", "70",
+                        "--scheduler", f"tcp://127.0.0.1:{_free_port()}"], capsys)
+    assert code == 2 and "127.0.0.1" in out.err and len(out.err.strip().splitlines()) == 1
+    assert time.monotonic() - start < 60

@@ -66,3 +66,14 @@ def test_readme_python_block_runs_on_the_bundled_session():
         os.chdir(cwd)
     assert namespace["dev"].channels[0].sensor == "GONIO"
     assert namespace["df"].columns[0] == "time_s"
+
+
+def test_sweep_docs_python_block_runs():
+    text = (ROOT / "docs" / "sweep.md").read_text()
+    block = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    namespace: dict = {}
+    exec(compile(block, "docs/sweep.md", "exec"), namespace)  # noqa: S102
+    rows = namespace["rows"]
+    assert [(r["height_m"], r["mass_kg"]) for r in rows] == [(1.5, 60.0), (1.5, 80.0),
+                                                             (1.7, 60.0), (1.7, 80.0)]
+    assert all(r["status"] == "completed" and r["knee_max_abs_error_deg"] < 10 for r in rows)

@@ -1,0 +1,37 @@
+"""Task functions for tests/test_executors.py, importable by spawned workers (pythonpath).
+
+Test modules are imported as ``tests.<name>`` (``--import-mode=importlib``), a name a spawned
+worker process cannot import; this module is imported as ``executor_tasks`` from ``tests/``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+
+def seeded(task):
+    """A deterministic computation seeded per task: a symmetric matrix's eigenvalues, a norm."""
+    seed, n = task
+    a = np.random.default_rng(seed).standard_normal((n, n))
+    return np.linalg.eigvalsh(a + a.T), float(np.linalg.norm(a))
+
+
+def fails_on_three(x):
+    if x == 3:
+        raise ValueError(f"cannot take {x}")
+    return x * x
+
+
+def sleeps(seconds):
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def exits_on_two(x):
+    if x == 2:
+        os._exit(3)  # a worker that dies, as on a segfault or the OOM killer
+    time.sleep(0.2)
+    return x

@@ -29,12 +29,27 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
 from gonioflow.replay.loop import ReplayError, ReplayResult, _check_reference
 from gonioflow.replay.supervisor import JOINTS, SafetyStop, Supervisor
 from gonioflow.sim.batch import ControllerBatch, PlantBatch
+
+
+@dataclass(frozen=True, eq=False)
+class BatchReplayResult(ReplayResult):
+    """A :class:`~gonioflow.replay.loop.ReplayResult` with the law's unclipped torques.
+
+    Attributes
+    ----------
+    tau_requested : ndarray (K, 3)
+        The torque the control law asked for at each tick, before saturation, N m (equal to
+        ``tau`` where no motor saturated).
+    """
+
+    tau_requested: np.ndarray | None = None
 
 
 def replay_many(time_s, q_d, dq_d, ddq_d, *, plants, controllers,
@@ -55,7 +70,7 @@ def replay_many(time_s, q_d, dq_d, ddq_d, *, plants, controllers,
 
     Returns
     -------
-    list of ReplayResult
+    list of BatchReplayResult
         One per case, in order.
 
     Raises
@@ -95,6 +110,7 @@ def replay_many(time_s, q_d, dq_d, ddq_d, *, plants, controllers,
     qs = np.empty((n, cases, 3))
     dqs = np.empty((n, cases, 3))
     taus = np.empty((n, cases, 3))
+    demands = np.empty((n, cases, 3))
     sats = np.zeros((n, cases, 3), dtype=bool)
     compute = np.empty(n)
     last = np.full(cases, n - 1)
@@ -109,9 +125,10 @@ def replay_many(time_s, q_d, dq_d, ddq_d, *, plants, controllers,
         dqs[k] = np.stack(state[3:], -1)
         tripped = _check_state(qk, rows_q[k], limits, margin, tol) & active[:, None, None]
         start = clock()
-        tau, sat = cb.torques(state, rows_q[k], rows_v[k], rows_a[k], active=active)
+        tau, sat, demand = cb.torques(state, rows_q[k], rows_v[k], rows_a[k], active=active)
         compute[k] = (clock() - start) / cases
         taus[k] = np.stack(tau, -1)
+        demands[k] = np.stack(demand, -1)
         sats[k] = sat
         rom_hit, track_hit = tripped[:, 0], tripped[:, 1]
         for i in np.flatnonzero(rom_hit.any(axis=1) | track_hit[:, 0]).tolist():
@@ -135,11 +152,11 @@ def replay_many(time_s, q_d, dq_d, ddq_d, *, plants, controllers,
     out = []
     for i in range(cases):
         m = int(last[i]) + 1
-        out.append(ReplayResult(
+        out.append(BatchReplayResult(
             time_s=t[:m], q_d=qd[:m], dq_d=vd[:m], q=qs[:m, i].copy(), dq=dqs[:m, i].copy(),
             tau=taus[:m, i].copy(), saturated=sats[:m, i].copy(), compute_s=compute[:m].copy(),
             ts_s=ts, torque_limits_nm=cb.torque_limits_nm[i].copy(), reference_ticks=n,
-            stop=stops[i]))
+            stop=stops[i], tau_requested=demands[:m, i].copy()))
     return out
 
 

@@ -469,9 +469,11 @@ def case_row(case: SweepCase, result, *, position_limits_rad=None, substeps: int
             "stop_time_s": nan if stop is None else float(stop.time_s), "failure": None,
             "ticks": result.n_ticks, "reference_ticks": result.reference_ticks,
             "duration_s": sc["duration_s"], "substeps": substeps or 0}
-    for j in JOINTS:
+    asked = getattr(result, "tau_requested", None)
+    asked = result.tau if asked is None else asked
+    for i, j in enumerate(JOINTS):
         js = sc["joints"][j]
-        peak = max(abs(js["torque_max_nm"]), abs(js["torque_min_nm"]))
+        peak = float(np.abs(asked[:, i]).max())
         lim = js["torque_limit_nm"]
         js = js | {"torque_peak_pct_of_limit": None if lim is None else 100.0 * peak / lim}
         row |= {f"{j}_{k}": (nan if js[k] is None else js[k]) for k in JOINT_KEYS}

@@ -22,7 +22,7 @@ Examples
 >>> cb = ControllerBatch([ComputedTorqueController(p) for p in plants])
 >>> q = np.radians([0.0, 0.0, 90.0])
 >>> s = pb.rest_state(q)
->>> tau, sat = cb.torques(s, q, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+>>> tau, sat, _ = cb.torques(s, q, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 >>> s = pb.advance(s, tau, 0.02)
 >>> float(np.abs(np.stack(s[:3], -1) - q).max()) < 1e-12      # held by exactly G(q)
 True
@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from gonioflow.sim import _kernel
-from gonioflow.sim.controller import ComputedTorqueController, _control
+from gonioflow.sim.controller import ComputedTorqueController, _demand, _saturate
 from gonioflow.sim.errors import SimInputError
 from gonioflow.sim.integrate import check_period, resolve_substeps
 from gonioflow.sim.model import NukawaModel
@@ -211,8 +211,9 @@ class ControllerBatch:
         """The number of controllers."""
         return len(self.controllers)
 
-    def torques(self, state, q_d, dq_d, ddq_d, *, active=None) -> tuple[tuple, np.ndarray]:
-        """Saturated torques (three arrays ``(N,)``, N m) and saturation flags ``(N, 3)``.
+    def torques(self, state, q_d, dq_d, ddq_d, *, active=None) -> tuple[tuple, np.ndarray,
+                                                                         tuple]:
+        """Saturated torques, saturation flags ``(N, 3)`` and the law's unclipped torques.
 
         Parameters
         ----------
@@ -223,6 +224,12 @@ class ControllerBatch:
         active : array (N,) of bool, optional
             The cases to compute; the others get zero torque, unsaturated.
 
+        Returns
+        -------
+        (tau, saturated, demand)
+            ``tau`` and ``demand`` are three arrays ``(N,)``, N m: the torque applied (clipped
+            to the motor limits) and the one the law asked for.
+
         Examples
         --------
         >>> import numpy as np
@@ -230,10 +237,10 @@ class ControllerBatch:
         >>> m = NukawaModel.table1()
         >>> cb = ControllerBatch([ComputedTorqueController(m)])
         >>> q = (0.0, 0.0, np.pi / 2)
-        >>> tau, sat = cb.torques((*map(np.atleast_1d, q), *np.zeros((3, 1))), q, (0, 0, 0),
-        ...                       (0, 0, 0))
-        >>> [round(float(t[0]), 3) for t in tau], sat.tolist()
-        ([371.724, 117.1, 0.0], [[False, False, False]])
+        >>> tau, sat, demand = cb.torques((*map(np.atleast_1d, q), *np.zeros((3, 1))),
+        ...                               (0.5, 0.0, np.pi / 2), (0, 0, 0), (0, 0, 0))
+        >>> [round(float(t[0]), 1) for t in tau], sat.tolist()[0], round(float(demand[0][0]))
+        ([768.5, 371.4, 97.8], [True, True, False], 2619)
         """
         ref = tuple(float(v) for v in (*q_d, *dq_d, *ddq_d))
         cases = len(self)
@@ -242,22 +249,28 @@ class ControllerBatch:
         if idx.size == cases and cases > SCALAR_MAX_CASES:
             return self._law(self.k, self._cols, state, ref)
         tau = [np.zeros(cases) for _ in range(3)]
+        demand = [np.zeros(cases) for _ in range(3)]
         sat = np.zeros((cases, 3), dtype=bool)
         if idx.size <= SCALAR_MAX_CASES:  # one by one on floats: the same law, faster
             for i in idx.tolist():
-                out = _control(self._plans[i], *(float(a[i]) for a in state), *ref)
+                plan = self._plans[i]
+                want = _demand(plan, *(float(a[i]) for a in state), *ref)
+                out = _saturate(plan[6], *want)
                 for j in range(3):
                     tau[j][i] = out[j]
+                    demand[j][i] = want[j]
                 sat[i] = out[3:]
         else:
-            t_sub, sat[idx] = self._law(tuple(c[idx] for c in self.k),
-                                        [tuple(c[idx] for c in cols) for cols in self._cols],
-                                        tuple(a[idx] for a in state), ref)
+            t_sub, sat[idx], d_sub = self._law(
+                tuple(c[idx] for c in self.k),
+                [tuple(c[idx] for c in cols) for cols in self._cols],
+                tuple(a[idx] for a in state), ref)
             for j in range(3):
                 tau[j][idx] = t_sub[j]
-        return tuple(tau), sat
+                demand[j][idx] = d_sub[j]
+        return tuple(tau), sat, tuple(demand)
 
-    def _law(self, k, cols, state, ref) -> tuple[tuple, np.ndarray]:
+    def _law(self, k, cols, state, ref) -> tuple[tuple, np.ndarray, tuple]:
         """The law on arrays (as ``controller._control``, operation for operation)."""
         r1, r2, r3, v1, v2, v3, a1, a2, a3 = ref
         q1, q2, q3, d1, d2, d3 = state
@@ -272,9 +285,11 @@ class ControllerBatch:
         t = list(ctc_many(k, q1, q2, q3, d1, d2, d3, u1, u2, u3,
                           self.m_term is not None, self.use_v, self.use_g))
         sat = np.empty((q1.shape[0], 3), dtype=bool)
+        demand = []
         for j, (kf, d) in enumerate(((kf1, d1), (kf2, d2), (kf3, d3))):
             tj = np.broadcast_to(t[j], q1.shape) + kf * d
             s = ~((-lim[j] <= tj) & (tj <= lim[j]))
             sat[:, j] = s
+            demand.append(tj)
             t[j] = np.where(s, np.copysign(lim[j], tj), tj)
-        return tuple(t), sat
+        return tuple(t), sat, tuple(demand)

@@ -222,8 +222,8 @@ def timing_stats(times_s) -> dict:
             "max_s": float(arr.max())}
 
 
-def _control(plan, q1, q2, q3, d1, d2, d3, r1, r2, r3, v1, v2, v3, a1, a2, a3):
-    """The control law on floats: torques ``(t1, t2, t3)`` and saturation flags."""
+def _demand(plan, q1, q2, q3, d1, d2, d3, r1, r2, r3, v1, v2, v3, a1, a2, a3):
+    """The control law on floats before saturation: torques ``(t1, t2, t3)``."""
     k, m_term, use_v, use_g, kp, kd, lim, kf = plan
     if m_term == "u":
         u1 = a1 + kp[0] * (r1 - q1) + kd[0] * (v1 - d1)
@@ -233,9 +233,11 @@ def _control(plan, q1, q2, q3, d1, d2, d3, r1, r2, r3, v1, v2, v3, a1, a2, a3):
         u1, u2, u3 = a1, a2, a3
     t1, t2, t3 = _kernel.ctc(k, q1, q2, q3, d1, d2, d3, u1, u2, u3, m_term is not None,
                              use_v, use_g)
-    t1 += kf[0] * d1
-    t2 += kf[1] * d2
-    t3 += kf[2] * d3
+    return t1 + kf[0] * d1, t2 + kf[1] * d2, t3 + kf[2] * d3
+
+
+def _saturate(lim, t1, t2, t3):
+    """Torques clipped to the motor limits and the flags of the clipped ones."""
     s1 = not -lim[0] <= t1 <= lim[0]
     s2 = not -lim[1] <= t2 <= lim[1]
     s3 = not -lim[2] <= t3 <= lim[2]
@@ -246,6 +248,12 @@ def _control(plan, q1, q2, q3, d1, d2, d3, r1, r2, r3, v1, v2, v3, a1, a2, a3):
     if s3:
         t3 = math.copysign(lim[2], t3)
     return t1, t2, t3, s1, s2, s3
+
+
+def _control(plan, q1, q2, q3, d1, d2, d3, r1, r2, r3, v1, v2, v3, a1, a2, a3):
+    """The control law on floats: torques ``(t1, t2, t3)`` and saturation flags."""
+    return _saturate(plan[6], *_demand(plan, q1, q2, q3, d1, d2, d3, r1, r2, r3, v1, v2, v3,
+                                       a1, a2, a3))
 
 
 def hold_reference(q, *, duration_s: float, ts_s: float = DEFAULT_TS_S) -> np.ndarray:

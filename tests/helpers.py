@@ -92,3 +92,21 @@ def short_reference_csv(folder: Path, *, name: str = "short", seconds: float = 1
         main(["reference", str(angles), "--posture", "reclined", "-o", str(out)])
     assert exc.value.code == 0
     return out
+
+
+def demand_pct_of_limit(result, controller, ddq_d):
+    """Peak torque the law asked for per joint, % of the motor limits, recomputed from a trace.
+
+    An unsaturated twin of ``controller`` evaluated at every recorded state of ``result`` (a
+    single replay's ReplayResult): independent of how the replay recorded its torques.
+    """
+    import numpy as np
+
+    from gonioflow.sim import ComputedTorqueController
+
+    free = ComputedTorqueController(controller.model, mode=controller.mode, kp=controller.kp,
+                                    td_s=controller.td_s, torque_limits_nm=(np.inf,) * 3,
+                                    friction_compensation=controller.friction_compensation)
+    asked = np.array([free.step(result.q[k], result.dq[k], result.q_d[k], result.dq_d[k],
+                                ddq_d[k]) for k in range(result.n_ticks)])
+    return 100.0 * np.abs(asked).max(axis=0) / controller.torque_limits_nm

@@ -82,7 +82,7 @@ def test_controller_batch_matches_each_controller(options, count):
         q, dq, _ = _random_states(len(plants), rng)
         qd, vd, ad = rng.uniform(-2, 2, 3), rng.uniform(-3, 3, 3), rng.uniform(-20, 20, 3)
         active = None if step % 2 else rng.random(len(plants)) < 0.7
-        tau, sat = cb.torques((*q.T, *dq.T), qd, vd, ad, active=active)
+        tau, sat, demand = cb.torques((*q.T, *dq.T), qd, vd, ad, active=active)
         for i, c in enumerate(ctrls):
             if active is not None and not active[i]:
                 assert [t[i] for t in tau] == [0.0] * 3 and not sat[i].any()
@@ -90,6 +90,10 @@ def test_controller_batch_matches_each_controller(options, count):
             one = c.step(q[i], dq[i], qd, vd, ad)
             np.testing.assert_allclose([t[i] for t in tau], one, rtol=1e-13, atol=1e-9)
             assert sat[i].tolist() == c.last_saturated.tolist()
+            unclipped = ComputedTorqueController(
+                c.model, mode=c.mode, kp=c.kp, td_s=c.td_s, torque_limits_nm=(np.inf,) * 3,
+                friction_compensation=c.friction_compensation).step(q[i], dq[i], qd, vd, ad)
+            np.testing.assert_allclose([d[i] for d in demand], unclipped, rtol=1e-13, atol=1e-9)
 
 
 def test_batches_refuse_what_does_not_go_together():

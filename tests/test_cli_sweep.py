@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pandas as pd
 import pytest
-from helpers import short_reference_csv
+from helpers import demand_pct_of_limit, short_reference_csv
 
 from gonioflow.cli import main
 from gonioflow.cli_replay import read_reference_input
@@ -122,8 +122,8 @@ def test_worst_cases_agree_with_replaying_them_alone(refs, tmp_path, capsys):
             res = replay(ref.time_s, ref.q_d, ref.dq_d, ref.ddq_d, plant=SimPlant(plant),
                          controller=ctrl, supervisor=Supervisor(ref.limits))
             js = scores(res, position_limits_rad=ref.limits)["joints"][joint]
-            alone = (100 * max(abs(js["torque_max_nm"]), abs(js["torque_min_nm"]))
-                     / js["torque_limit_nm"] if column.startswith("torque") else js[column])
+            alone = (demand_pct_of_limit(res, ctrl, ref.ddq_d)[["hip", "knee", "ankle"].index(
+                joint)] if column.startswith("torque") else js[column])
             assert w[column] == pytest.approx(alone, rel=1e-9)
             # and it is the worst of the table: no other case of the set beats it
             assert alone == pytest.approx(table[f"{joint}_{column}"].max(), rel=1e-9)

@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
+from helpers import demand_pct_of_limit
 
 from gonioflow.replay import SimPlant, Supervisor, replay, scores
 from gonioflow.replay.sweep import (
@@ -95,6 +96,7 @@ def test_rows_agree_with_single_replays_of_each_case():
                                   model_mass_error=(0.0, 0.3)), ["wave"])
     rows = run_task(SweepTask(ref, tuple(cases), settings))
     assert {r["status"] for r in rows} >= {"completed"}
+    saturating = 0
     for case, row in zip(cases, rows, strict=True):
         plant, ctrl = case_models(case, settings)
         assert ctrl.kp[0] == case.kp and ctrl.friction_compensation
@@ -110,9 +112,16 @@ def test_rows_agree_with_single_replays_of_each_case():
             for key in ("normalized_ise_deg2", "torque_max_nm", "angle_min_deg",
                         "rom_headroom_max_deg", "saturated_ticks"):
                 assert row[f"{j}_{key}"] == pytest.approx(js[key], rel=1e-9, abs=1e-12)
-            peak = max(abs(js["torque_max_nm"]), abs(js["torque_min_nm"]))
-            assert row[f"{j}_torque_peak_pct_of_limit"] == pytest.approx(
-                100 * peak / js["torque_limit_nm"], rel=1e-12)
+        demand = demand_pct_of_limit(res, ctrl, ref.ddq_rad_s2)
+        for i, j in enumerate(("hip", "knee", "ankle")):
+            assert row[f"{j}_torque_peak_pct_of_limit"] == pytest.approx(demand[i], rel=1e-9)
+            applied = max(abs(row[f"{j}_torque_max_nm"]), abs(row[f"{j}_torque_min_nm"]))
+            if row[f"{j}_saturated_ticks"]:           # asked for more than the motor gives
+                assert demand[i] > 100 and applied == row[f"{j}_torque_limit_nm"]
+            else:
+                assert demand[i] == pytest.approx(100 * applied / row[f"{j}_torque_limit_nm"])
+        saturating += row["saturated_ticks_any_motor"] > 0
+    assert saturating                                   # the check above saw both kinds
 
 
 def test_failures_are_rows_with_their_reason():

@@ -27,7 +27,6 @@ if TYPE_CHECKING:
 OUTPUT_FILES = ("trace.csv", "scores.json", "report.html") + tuple(
     f"{name}.png" for name in ("angles", "error", "torque", "velocity"))
 ROBOT_TS_S = 0.02
-MAX_MASS_ERROR = 9.0
 
 
 @click.command("replay")
@@ -89,6 +88,7 @@ def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
     from gonioflow.replay.report import plot_pngs, report_html, trace_csv
     from gonioflow.replay.scores import scores as score
     from gonioflow.sim import ComputedTorqueController, NukawaModel, SimInputError
+    from gonioflow.sim.model import MAX_MODEL_MASS_ERROR
 
     src = str(reference_csv)
     # ---- options, before anything is read
@@ -100,9 +100,9 @@ def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
     _finite("--model-mass-error", model_mass_error, low=-1.0)
     _finite("--timeout-s", timeout_s, low=0.0)
     plant_address = None if plant_url is None else _parse_plant_url(plant_url)
-    if model_mass_error > MAX_MASS_ERROR:
+    if model_mass_error > MAX_MODEL_MASS_ERROR:
         raise InputError("--model-mass-error", f"must be a fraction (0.2 for 20 %), at most "
-                         f"{MAX_MASS_ERROR:g}, got {model_mass_error:g}")
+                         f"{MAX_MODEL_MASS_ERROR:g}, got {model_mass_error:g}")
     if (subject_height_m is None) != (subject_mass_kg is None):
         raise InputError("--subject-height-m", "give both --subject-height-m and "
                          "--subject-mass-kg, or neither (Table 1's subject)")

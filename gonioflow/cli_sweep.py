@@ -14,6 +14,7 @@ import io
 import json
 import math
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -66,7 +67,9 @@ def axis_options(func):
         click.option("--dask-local", type=int, default=None,
                      help="Start a Dask LocalCluster with this many workers."),
         click.option("--chunk-size", type=int, default=384, show_default=True,
-                     help="Cases replayed together (one task); results do not depend on it."),
+                     help="Cases replayed together (one task). The table does not depend on "
+                          "it where numpy's and math's cos and sin agree to the last bit (as "
+                          "on x86-64 here)."),
     ]
     for option in reversed(options):
         func = option(func)
@@ -100,7 +103,14 @@ def sweep(references: tuple[Path, ...], output: Path, heights: str, masses: str,
     (worst cases, shares, the verdict), heat maps and report.html. Exits 1 when the verdict
     is "NOT safe" (the outputs are written), 130 when interrupted.
     """
-    from gonioflow.replay.sweep import SweepAxes, SweepError, build_cases, parse_axis
+    from gonioflow import __version__
+    from gonioflow.replay.sweep import (
+        TABLE_SCHEMA_VERSION,
+        SweepAxes,
+        SweepError,
+        build_cases,
+        parse_axis,
+    )
 
     execution = execution_from_options(executor, workers, scheduler, dask_local, chunk_size)
     try:
@@ -113,18 +123,57 @@ def sweep(references: tuple[Path, ...], output: Path, heights: str, masses: str,
     except SweepError as exc:
         raise InputError("the sweep's axes", str(exc)) from None
     settings = settings_from_options(friction_compensation, path_tolerance_deg, rom_margin_deg,
-                         max_saturated_s, foot_link_m)
+                                     max_saturated_s, foot_link_m)
     if output.exists() and not output.is_dir():
         raise InputError(str(output), "exists and is not a folder")
-    refs, sources = load_references(references, output, on_rom_violation)
-    cases = build_cases(axes, [r.name for r in refs])
-    definition = {
-        "schema": SCHEMA, "schema_version": SCHEMA_VERSION,
-        "exercises": sources, "axes": axes.to_dict(), "settings": settings.to_dict(),
-        "chunk_size": chunk_size, "cases": len(cases), "traces": traces,
-    }
-    run_sweep(output, refs, cases, settings, definition, execution, resume=resume,
-              traces=traces)
+    if not resume and (output / "sweep.json").exists():  # refused before anything is built
+        from gonioflow.sweep_store import SweepStore
+
+        SweepStore.open(output, {}, resume=False)
+    with tempfile.TemporaryDirectory() as built:
+        refs, sources = load_references(references, Path(built), on_rom_violation)
+        refuse_outputs_over_inputs(output, [Path(x[k]) for x in sources
+                                            for k in ("file", "sidecar") if x.get(k)],
+                                   [r.name for r in refs])
+        try:
+            cases = build_cases(axes, [r.name for r in refs])
+        except SweepError as exc:
+            raise InputError("the sweep's axes", str(exc)) from None
+        definition = {
+            "schema": SCHEMA, "schema_version": SCHEMA_VERSION,
+            "table_schema_version": TABLE_SCHEMA_VERSION, "gonioflow_version": __version__,
+            "exercises": [_portable(x, Path(built)) for x in sources], "axes": axes.to_dict(),
+            "settings": settings.to_dict(), "chunk_size": chunk_size, "cases": len(cases),
+            "traces": traces,
+        }
+        run_sweep(output, refs, cases, settings, definition, execution, resume=resume,
+                  traces=traces, built=Path(built) if not references else None)
+
+
+def _portable(source: dict, built: Path) -> dict:
+    """A source entry with the bundled session's temporary folder replaced by references/."""
+    out = dict(source)
+    for key in ("file", "sidecar"):
+        if out.get(key) and Path(out[key]).parent == built:
+            out[key] = f"{REFERENCES_DIR}/{Path(out[key]).name}"
+    return out
+
+
+def refuse_outputs_over_inputs(output: Path, inputs: list[Path], exercises: list[str]) -> None:
+    """Refuse a sweep whose outputs would overwrite one of its inputs (a reference or sidecar)."""
+    from gonioflow.cli import refuse_overwriting_input
+
+    names = [TABLE_CSV, TABLE_PARQUET, SUMMARY_JSON, REPORT_HTML, "sweep.json",
+             "results.jsonl", *(f"{e}_{s}.png" for e in exercises
+                                for s in ("torque_pct_of_limit", "normalized_ise"))]
+    for name in names:
+        refuse_overwriting_input(output / name, *inputs)
+    for sub in (REFERENCES_DIR, TRACES_DIR):
+        folder = (output / sub).resolve()
+        for path in inputs:
+            if path.resolve().parent == folder:
+                raise InputError(str(path), f"is inside the sweep's {sub}/ folder, which the "
+                                 "sweep writes: refusing to overwrite it")
 
 
 def execution_from_options(executor, workers, scheduler, dask_local, chunk_size) -> dict:
@@ -149,6 +198,13 @@ def execution_from_options(executor, workers, scheduler, dask_local, chunk_size)
     if executor != "process" and workers is not None:
         raise InputError("--workers", f"is for the process pool, not {executor} (Dask: "
                          "--dask-local N)")
+    from gonioflow.replay.executors import ExecutorError, run_tasks
+
+    try:  # the executor's own checks (a scheduler address, Dask installed), nothing started
+        run_tasks(len, [], executor=executor, workers=workers, scheduler=scheduler,
+                  dask_local=dask_local).close()
+    except (ValueError, ExecutorError) as exc:
+        raise InputError("--" + ("scheduler" if scheduler else "executor"), str(exc)) from None
     return {"executor": executor, "workers": workers, "scheduler": scheduler,
             "dask_local": dask_local, "chunk_size": chunk_size}
 
@@ -173,14 +229,14 @@ def settings_from_options(friction_compensation, path_tolerance_deg, rom_margin_
         raise InputError("the sweep's settings", str(exc)) from None
 
 
-def load_references(paths, output: Path, on_rom_violation: str) -> tuple[list, list[dict]]:
-    """The exercises' references (given files, or the bundled session's) and their sources."""
+def load_references(paths, folder: Path, on_rom_violation: str) -> tuple[list, list[dict]]:
+    """The exercises' references and sources: the files given, or the session's in ``folder``."""
     from gonioflow.cli_replay import read_reference_input
     from gonioflow.replay.sweep import SweepReference
 
     refs, sources = [], []
     if not paths:
-        return session_references(output / REFERENCES_DIR, on_rom_violation)
+        return session_references(folder, on_rom_violation)
     for path in paths:
         if path.suffix.lower() != ".csv":
             raise InputError(str(path), "is not a Reference CSV (REF.csv, as written by "
@@ -192,9 +248,18 @@ def load_references(paths, output: Path, on_rom_violation: str) -> tuple[list, l
                              "the file names)")
         refs.append(SweepReference(name, ref.time_s, ref.q_d, ref.dq_d, ref.ddq_d,
                                    tuple(ref.limits)))
-        sources.append({"name": name, "file": str(path),
-                        "sha256": hashlib.sha256(ref.data).hexdigest()})
+        sources.append(_source(name, ref))
     return refs, sources
+
+
+def _source(name: str, ref) -> dict:
+    """A reference's entry in the sweep's definition: its files and their SHA-256."""
+    from gonioflow.cli import read_input_bytes
+
+    return {"name": name, "file": str(ref.path), "sha256": hashlib.sha256(ref.data).hexdigest(),
+            "sidecar": str(ref.sidecar_path),
+            "sidecar_sha256": hashlib.sha256(read_input_bytes(ref.sidecar_path)).hexdigest(),
+            "position_limits_rad": [list(p) for p in ref.limits]}
 
 
 def session_references(folder: Path, on_rom_violation: str) -> tuple[list, list[dict]]:
@@ -230,20 +295,23 @@ def session_references(folder: Path, on_rom_violation: str) -> tuple[list, list[
                                                              else "")
                 click.echo(f"{path.stem}: {reason}", err=True)
                 refs.append(SweepReference.refusal(name, reason))
-                sources.append({"name": name, "file": None, "refused": reason})
+                sources.append({"name": name, "file": None, "refused": reason,
+                                "rom_policy": on_rom_violation})
                 continue
         ref = read_reference_input(ref_csv)
         refs.append(SweepReference(name, ref.time_s, ref.q_d, ref.dq_d, ref.ddq_d,
                                    tuple(ref.limits)))
-        sources.append({"name": name, "file": str(ref_csv),
-                        "sha256": hashlib.sha256(ref.data).hexdigest(),
-                        "rom_policy": on_rom_violation})
+        sources.append(_source(name, ref) | {"rom_policy": on_rom_violation})
     return refs, sources
 
 
 def run_sweep(output: Path, refs, cases, settings, definition: dict, execution: dict, *,
-              resume: bool, traces: bool) -> dict:
-    """Plan, run (skipping stored tasks), store and summarize a sweep; its summary."""
+              resume: bool, traces: bool, built: Path | None = None) -> dict:
+    """Plan, run (skipping stored tasks), store and summarize a sweep; its summary.
+
+    ``built``: a folder of references built for the sweep (the bundled session's), copied to
+    ``DIR/references/`` once the store has accepted the sweep.
+    """
     from gonioflow.replay.executors import ExecutorError, run_tasks
     from gonioflow.replay.sweep import plan_tasks, run_task
     from gonioflow.sweep_store import SweepStore
@@ -252,42 +320,59 @@ def run_sweep(output: Path, refs, cases, settings, definition: dict, execution: 
                        chunk_size=execution["chunk_size"], keep_traces=traces)
     definition = definition | {"tasks": len(tasks)}
     store = SweepStore.open(output, definition, resume=resume)
-    pending = [i for i in range(len(tasks)) if i not in store.done]
-    done_cases = sum(len(tasks[i].cases) for i in store.done)
-    if resume and not pending and (output / TABLE_CSV).exists():
-        click.echo(f"the sweep in {output} is finished already: nothing to do")
-        summary = json.loads((output / SUMMARY_JSON).read_text(encoding="utf-8"))
-        click.echo(summary["verdict"])
-        return summary
-    where = execution["executor"] + (
-        f", {execution['workers']} workers" if execution["workers"] else "") + (
-        f", Dask at {execution['scheduler']}" if execution["scheduler"] else "") + (
-        f", Dask LocalCluster of {execution['dask_local']}" if execution["dask_local"] else "")
-    click.echo(f"{len(cases)} cases in {len(tasks)} tasks ({where}); "
-               + (f"{done_cases} cases stored already, " if done_cases else "")
-               + f"results stored in {store.results_path}")
-    progress = _Progress(len(cases), done_cases)
     try:
-        for k, rows in run_tasks(run_task, [tasks[i] for i in pending],
-                                 executor=execution["executor"], workers=execution["workers"],
-                                 scheduler=execution["scheduler"],
-                                 dask_local=execution["dask_local"]):
-            index = pending[k]
-            if traces:
-                _write_traces(output / TRACES_DIR, rows)
-            store.append(index, rows)
-            progress.update(len(rows))
-    except KeyboardInterrupt:
+        if built is not None:
+            _copy_references(built, output / REFERENCES_DIR)
+        pending = [i for i in range(len(tasks)) if i not in store.done]
+        done_cases = sum(len(tasks[i].cases) for i in store.done)
+        if not pending and (output / SUMMARY_JSON).exists() and (output / REPORT_HTML).exists():
+            click.echo(f"the sweep in {output} is finished already: nothing to do")
+            summary = json.loads((output / SUMMARY_JSON).read_text(encoding="utf-8"))
+            click.echo(summary["verdict"])
+            if not summary["safe"]:
+                sys.exit(1)
+            return summary
+        where = execution["executor"] + (
+            f", {execution['workers']} workers" if execution["workers"] else "") + (
+            f", Dask at {execution['scheduler']}" if execution["scheduler"] else "") + (
+            f", Dask LocalCluster of {execution['dask_local']}" if execution["dask_local"]
+            else "")
+        click.echo(f"{len(cases)} cases in {len(tasks)} tasks ({where}); "
+                   + (f"{done_cases} cases stored already, " if done_cases else "")
+                   + f"results stored in {store.results_path}")
+        progress = _Progress(len(cases), done_cases)
+        try:
+            for k, rows in run_tasks(run_task, [tasks[i] for i in pending],
+                                     executor=execution["executor"],
+                                     workers=execution["workers"],
+                                     scheduler=execution["scheduler"],
+                                     dask_local=execution["dask_local"]):
+                index = pending[k]
+                if traces:
+                    _write_traces(output / TRACES_DIR, rows)
+                store.append(index, rows)
+                progress.update(len(rows))
+        except KeyboardInterrupt:
+            progress.close()
+            stored = sum(len(r) for r in store.done.values())
+            click.echo(f"interrupted: {stored} of {len(cases)} cases stored in {output}; run "
+                       "the same command with --resume to finish", err=True)
+            sys.exit(130)
+        except ExecutorError as exc:
+            progress.close()
+            raise InputError(str(output), f"the sweep could not run: {exc}") from None
         progress.close()
-        stored = sum(len(r) for r in store.done.values())
-        click.echo(f"interrupted: {stored} of {len(cases)} cases stored in {output}; run the "
-                   "same command with --resume to finish", err=True)
-        sys.exit(130)
-    except ExecutorError as exc:
-        progress.close()
-        raise InputError(str(output), f"the sweep could not run: {exc}") from None
-    progress.close()
-    return write_outputs(output, store.rows(), definition, settings)
+        return write_outputs(output, store.rows(), definition, settings)
+    finally:
+        store.close()
+
+
+def _copy_references(built: Path, folder: Path) -> None:
+    """The references built for the sweep, into the sweep's folder (atomically, file by file)."""
+    from gonioflow.atomic import write_bytes_atomic
+
+    for path in sorted(built.iterdir()):
+        write_bytes_atomic(folder / path.name, path.read_bytes())
 
 
 def write_outputs(output: Path, rows: list[dict], definition: dict, settings) -> dict:

@@ -10,7 +10,8 @@ else is refused. Floats are written as Python's ``repr`` (exact; NaN as ``NaN``)
 sweep's table is the same, bit for bit, as an uninterrupted one's.
 
 - a new sweep refuses a folder that holds one already (finished or not): ``--resume`` or
-  another folder, never a silent overwrite;
+  another folder, never a silent overwrite; one process at a time holds a folder (an
+  exclusive lock on ``DIR/.sweep.lock``, released by :meth:`SweepStore.close` or at exit);
 - ``resume=True`` needs the same definition (the first difference is named) and skips the
   tasks already stored.
 
@@ -21,6 +22,7 @@ Examples
 >>> folder = Path(tempfile.mkdtemp()) / "sweep"
 >>> store = SweepStore.open(folder, {"cases": 2, "tasks": 2}, resume=False)
 >>> store.append(1, [{"case_id": 1, "x": float("nan")}])
+>>> store.close()
 >>> again = SweepStore.open(folder, {"cases": 2, "tasks": 2}, resume=True)
 >>> sorted(again.done), again.rows()[0]["case_id"]
 ([1], 1)
@@ -28,6 +30,7 @@ Examples
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 from pathlib import Path
@@ -37,6 +40,7 @@ from gonioflow.errors import InputError
 
 DEFINITION = "sweep.json"
 RESULTS = "results.jsonl"
+LOCK = ".sweep.lock"
 
 
 class SweepStore:
@@ -45,10 +49,18 @@ class SweepStore:
     Use :meth:`open`; ``done`` maps each stored task's index to its rows.
     """
 
-    def __init__(self, folder: Path, definition: dict, done: dict[int, list[dict]]) -> None:
+    def __init__(self, folder: Path, definition: dict, done: dict[int, list[dict]],
+                 lock=None) -> None:
         self.folder = Path(folder)
         self.definition = definition
         self.done = done
+        self._lock = lock
+
+    def close(self) -> None:
+        """Release the folder's lock (another sweep may then open it)."""
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
 
     @property
     def results_path(self) -> Path:
@@ -64,7 +76,7 @@ class SweepStore:
         >>> import tempfile
         >>> from pathlib import Path
         >>> folder = Path(tempfile.mkdtemp())
-        >>> _ = SweepStore.open(folder, {"cases": 1}, resume=False)
+        >>> SweepStore.open(folder, {"cases": 1}, resume=False).close()
         >>> SweepStore.open(folder, {"cases": 1}, resume=False)
         Traceback (most recent call last):
         ...
@@ -73,6 +85,15 @@ class SweepStore:
         folder = Path(folder)
         if folder.exists() and not folder.is_dir():
             raise InputError(str(folder), "exists and is not a folder")
+        lock = _lock(folder)
+        try:
+            return cls._open(folder, definition, resume=resume, lock=lock)
+        except BaseException:
+            lock.close()
+            raise
+
+    @classmethod
+    def _open(cls, folder: Path, definition: dict, *, resume: bool, lock) -> SweepStore:
         def_path = folder / DEFINITION
         canonical = json.loads(json.dumps(definition))
         if def_path.exists():
@@ -82,7 +103,7 @@ class SweepStore:
                 raise InputError(str(def_path), f"is not a sweep definition ({exc})") from None
             if not isinstance(stored, dict):
                 raise InputError(str(def_path), "is not a sweep definition (not an object)")
-            done = _read_results(folder / RESULTS)
+            done = _read_results(folder / RESULTS, repair=resume)
             if not resume:
                 raise InputError(str(def_path), f"a sweep is already here ({len(done)} of "
                                  f"{stored.get('tasks', '?')} tasks done); --resume to "
@@ -91,14 +112,14 @@ class SweepStore:
             if difference is not None:
                 raise InputError(str(def_path), "--resume needs the same sweep: "
                                  f"{difference} differs from the stored one")
-            return cls(folder, stored, done)
+            return cls(folder, stored, done, lock)
         if resume:
             raise InputError(str(def_path), "no sweep to resume here (no such file)")
         if (folder / RESULTS).exists():
             raise InputError(str(folder / RESULTS), "results without their sweep.json: "
                              "remove it or choose another output folder")
         write_text_atomic(def_path, json.dumps(canonical, indent=2) + "\n")
-        return cls(folder, canonical, {})
+        return cls(folder, canonical, {}, lock)
 
     def append(self, task_index: int, rows: list[dict]) -> None:
         """Store a finished task's rows (one line, synced to disk before returning).
@@ -144,8 +165,24 @@ class SweepStore:
                       key=lambda r: r["case_id"])
 
 
-def _read_results(path: Path) -> dict[int, list[dict]]:
-    """The stored tasks; a torn last line is cut off the file, other damage refused."""
+def _lock(folder: Path):
+    """An exclusive lock on the folder's sweep (held until closed), or a one-line refusal."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fh = open(folder / LOCK, "a+b")  # noqa: SIM115 - held for the sweep's lifetime
+    except OSError as exc:
+        raise InputError(str(folder), f"cannot be written ({exc.strerror})") from None
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.close()
+        raise InputError(str(folder), "another gonioflow sweep is running in this folder"
+                         ) from None
+    return fh
+
+
+def _read_results(path: Path, *, repair: bool) -> dict[int, list[dict]]:
+    """Stored tasks; a torn last line is ignored (cut off if ``repair``), other damage refused."""
     if not path.exists():
         return {}
     try:
@@ -164,7 +201,7 @@ def _read_results(path: Path) -> dict[int, list[dict]]:
             raise InputError(str(path), "is damaged (not one task's rows)",
                              f"line {number}") from None
         done[index] = rows
-    if torn:
+    if torn and repair:
         with open(path, "r+b") as fh:
             fh.truncate(len(data) - len(torn))
     return done
@@ -174,7 +211,7 @@ def _first_difference(stored, new, path: str = "") -> str | None:
     """The first key path where two JSON values differ, or None."""
     if isinstance(stored, dict) and isinstance(new, dict):
         for key in sorted(set(stored) | set(new)):
-            if key in ("created_utc", "gonioflow_version"):
+            if key == "created_utc":
                 continue
             sub = f"{path}.{key}" if path else str(key)
             if key not in stored or key not in new:

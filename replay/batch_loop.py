@@ -47,9 +47,12 @@ class BatchReplayResult(ReplayResult):
     tau_requested : ndarray (K, 3)
         The torque the control law asked for at each tick, before saturation, N m (equal to
         ``tau`` where no motor saturated).
+    substeps : int
+        The plant's Runge-Kutta steps per period.
     """
 
     tau_requested: np.ndarray | None = None
+    substeps: int = 0
 
 
 def replay_many(time_s, q_d, dq_d, ddq_d, *, plants, controllers,
@@ -103,7 +106,8 @@ def replay_many(time_s, q_d, dq_d, ddq_d, *, plants, controllers,
     n, cases = t.size, len(plants)
     tol = math.radians(sup.path_tolerance_deg)
     margin = math.radians(sup.rom_margin_deg)
-    sat_limit = sup.max_saturated_s + 1e-9 * ts
+    sat_ts = sup.ts_s  # a saturated tick counts the supervisor's period, as in Supervisor
+    sat_limit = sup.max_saturated_s + 1e-9 * sat_ts
     limits = sup.position_limits_rad
     rows_q, rows_v, rows_a, rows_t = qd.tolist(), vd.tolist(), ad.tolist(), t.tolist()
 
@@ -137,7 +141,7 @@ def replay_many(time_s, q_d, dq_d, ddq_d, *, plants, controllers,
         watch = active & ~stopped_now
         sat_ticks = np.where(sat & watch[:, None], sat_ticks + 1, np.where(watch[:, None], 0,
                                                                            sat_ticks))
-        held = sat_ticks * ts
+        held = sat_ticks * sat_ts
         over = (held > sat_limit) & watch[:, None]
         for i in np.flatnonzero(over.any(axis=1)).tolist():
             j = int(np.argmax(np.where(over[i], held[i], -np.inf)))
@@ -156,7 +160,8 @@ def replay_many(time_s, q_d, dq_d, ddq_d, *, plants, controllers,
             time_s=t[:m], q_d=qd[:m], dq_d=vd[:m], q=qs[:m, i].copy(), dq=dqs[:m, i].copy(),
             tau=taus[:m, i].copy(), saturated=sats[:m, i].copy(), compute_s=compute[:m].copy(),
             ts_s=ts, torque_limits_nm=cb.torque_limits_nm[i].copy(), reference_ticks=n,
-            stop=stops[i], tau_requested=demands[:m, i].copy()))
+            stop=stops[i], tau_requested=demands[:m, i].copy(),
+            substeps=int(pb.substeps[i])))
     return out
 
 

@@ -56,6 +56,7 @@ from gonioflow.sim.errors import SimInputError
 from gonioflow.sim.model import (
     DESIGN_HEIGHT_RANGE_M,
     DESIGN_MAX_MASS_KG,
+    MAX_MODEL_MASS_ERROR,
     TABLE1_KP,
     TABLE1_TD_S,
     TABLE1_TORQUE_LIMITS_NM,
@@ -73,7 +74,15 @@ JOINT_KEYS = ("normalized_ise_deg2", "ise_deg2_s", "iae_deg_s", "rms_error_deg",
               "torque_limit_nm", "torque_peak_pct_of_limit", "saturated_ticks",
               "angle_min_deg", "angle_max_deg", "rom_headroom_min_deg", "rom_headroom_max_deg")
 AXIS_COLUMNS = ("exercise", "height_m", "mass_kg", "sex", "kp", "td_s", "model_mass_error")
-MAX_MODEL_MASS_ERROR = 10.0
+#: The columns of the sweep table, in order (``docs/sweep.md`` says what each holds).
+TABLE_COLUMNS = ("case_id", *AXIS_COLUMNS, "in_design_range", "status", "stop_reason",
+                 "stop_joint", "stop_time_s", "failure", "ticks", "reference_ticks",
+                 "duration_s", "substeps",
+                 *(f"{j}_{k}" for j in JOINTS for k in JOINT_KEYS), "saturated_ticks_any_motor")
+#: Bumped whenever a column's meaning changes (2: torque % is the law's unclipped demand).
+TABLE_SCHEMA_VERSION = 2
+#: The most cases a sweep may have (the axes' product), a guard against a mistyped step.
+MAX_CASES = 1_000_000
 
 
 class SweepError(ValueError):
@@ -318,6 +327,11 @@ def build_cases(axes: SweepAxes, exercises) -> list[SweepCase]:
     exercises = [str(e) for e in exercises]
     if not exercises or len(set(exercises)) != len(exercises):
         raise SweepError(f"need one or more exercises with distinct names, got {exercises}")
+    count = len(exercises) * math.prod(len(v) for v in (
+        axes.heights_m, axes.masses_kg, axes.sexes, axes.kp, axes.td_s, axes.model_mass_error))
+    if count > MAX_CASES:
+        raise SweepError(f"the axes give {count} cases, more than {MAX_CASES}: a step too "
+                         "small?")
     out = []
     for ex in exercises:
         for h in axes.heights_m:
@@ -399,13 +413,15 @@ def run_task(task: SweepTask) -> list[dict]:
     ref = task.reference
     if ref.refused is not None:
         return [case_row(c, None, failure=ref.refused) for c in task.cases]
+    ticks = int(ref.time_s.size)
     rows: dict[int, dict] = {}
     runnable, plants, ctrls = [], [], []
     for c in task.cases:
         try:
             plant, ctrl = case_models(c, task.settings)
         except SimInputError as exc:
-            rows[c.case_id] = case_row(c, None, failure=f"model: {exc}")
+            rows[c.case_id] = case_row(c, None, failure=f"model: {exc}",
+                                       reference_ticks=ticks)
             continue
         runnable.append(c)
         plants.append(plant)
@@ -420,28 +436,29 @@ def run_task(task: SweepTask) -> list[dict]:
             results = replay_many(ref.time_s, ref.q_rad, ref.dq_rad_s, ref.ddq_rad_s2,
                                   plants=plants, controllers=ctrls, supervisor=sup)
         except (ReplayError, SimInputError) as exc:
-            results = [None] * len(runnable)
-            failure = f"replay: {exc}"
+            results, failure = [None] * len(runnable), f"replay: {exc}"
         else:
             failure = None
-        for c, p, r in zip(runnable, plants, results, strict=True):
-            row = case_row(c, r, position_limits_rad=ref.position_limits_rad,
-                           substeps=_substeps(p, s.ts_s), failure=failure)
+        for c, r in zip(runnable, results, strict=True):
+            try:
+                row = case_row(c, r, position_limits_rad=ref.position_limits_rad,
+                               failure=failure, reference_ticks=ticks)
+            except (ValueError, ArithmeticError) as exc:  # a case's scores: record, go on
+                row = case_row(c, None, failure=f"scores: {exc}", reference_ticks=ticks)
             if task.keep_traces and r is not None:
                 row["_trace"] = r
             rows[c.case_id] = row
     return [rows[c.case_id] for c in task.cases]
 
 
-def _substeps(plant: NukawaModel, ts_s: float) -> int:
-    from gonioflow.sim.integrate import substeps_for
+def case_row(case: SweepCase, result, *, position_limits_rad=None,
+             failure: str | None = None, reference_ticks: int = 0) -> dict:
+    """The table row of a case: its axes, its outcome and every score (NaN if none).
 
-    return substeps_for(plant, ts_s)
-
-
-def case_row(case: SweepCase, result, *, position_limits_rad=None, substeps: int | None = None,
-             failure: str | None = None) -> dict:
-    """The table row of a case: its axes, its outcome and every score (NaN if it failed).
+    ``result`` is the case's :class:`~gonioflow.replay.batch_loop.BatchReplayResult` (its
+    unclipped torques give ``*_torque_peak_pct_of_limit``), or None for a case that could not
+    be replayed (``failure`` says why). A replay stopped at its first tick has no scores to
+    integrate: its row says ``stopped`` with the stop, and NaN scores.
 
     Examples
     --------
@@ -454,23 +471,28 @@ def case_row(case: SweepCase, result, *, position_limits_rad=None, substeps: int
                  "kp": case.kp, "td_s": case.td_s, "model_mass_error": case.model_mass_error,
                  "in_design_range": case.in_design_range}
     nan = float("nan")
+    no_scores = {f"{j}_{k}": nan for j in JOINTS for k in JOINT_KEYS}
     if result is None:
         row |= {"status": "failed", "stop_reason": None, "stop_joint": None,
                 "stop_time_s": nan, "failure": failure or "not replayed", "ticks": 0,
-                "reference_ticks": 0, "duration_s": nan, "substeps": substeps or 0}
-        row |= {f"{j}_{k}": nan for j in JOINTS for k in JOINT_KEYS}
-        row["saturated_ticks_any_motor"] = 0
-        return row
-    sc = scores(result, position_limits_rad=position_limits_rad)
+                "reference_ticks": int(reference_ticks), "duration_s": nan, "substeps": 0}
+        return row | no_scores | {"saturated_ticks_any_motor": 0}
+    asked = getattr(result, "tau_requested", None)
+    if asked is None:
+        raise ValueError("case_row needs the law's unclipped torques (a BatchReplayResult "
+                         "from replay_many)")
     stop = result.stop
     row |= {"status": "completed" if stop is None else "stopped",
             "stop_reason": None if stop is None else stop.reason,
             "stop_joint": None if stop is None else stop.joint,
             "stop_time_s": nan if stop is None else float(stop.time_s), "failure": None,
             "ticks": result.n_ticks, "reference_ticks": result.reference_ticks,
-            "duration_s": sc["duration_s"], "substeps": substeps or 0}
-    asked = getattr(result, "tau_requested", None)
-    asked = result.tau if asked is None else asked
+            "duration_s": float(result.time_s[-1] - result.time_s[0]),
+            "substeps": int(result.substeps)}
+    if result.n_ticks < 2:  # stopped at its first tick: nothing to integrate
+        return row | no_scores | {
+            "saturated_ticks_any_motor": int(np.count_nonzero(result.saturated.any(axis=1)))}
+    sc = scores(result, position_limits_rad=position_limits_rad)
     for i, j in enumerate(JOINTS):
         js = sc["joints"][j]
         peak = float(np.abs(asked[:, i]).max())

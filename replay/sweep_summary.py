@@ -74,6 +74,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gonioflow.replay.supervisor import JOINTS
+from gonioflow.replay.sweep import JOINT_KEYS, STATUSES, TABLE_COLUMNS
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -82,21 +83,9 @@ SCHEMA = "gonioflow.replay.sweep_summary"
 SCHEMA_VERSION = 1
 
 #: Per-joint score columns, ``f"{joint}_{name}"`` for each joint of :data:`JOINTS`.
-JOINT_SCORES = (
-    "normalized_ise_deg2", "ise_deg2_s", "iae_deg_s", "rms_error_deg", "max_abs_error_deg",
-    "lag_s", "torque_max_nm", "torque_min_nm", "torque_limit_nm", "torque_peak_pct_of_limit",
-    "saturated_ticks", "angle_min_deg", "angle_max_deg", "rom_headroom_min_deg",
-    "rom_headroom_max_deg",
-)
+JOINT_SCORES = JOINT_KEYS
 #: The columns of a sweep table, in order.
-COLUMNS = (
-    "case_id", "exercise", "height_m", "mass_kg", "sex", "kp", "td_s", "model_mass_error",
-    "in_design_range", "status", "stop_reason", "stop_joint", "stop_time_s", "failure",
-    "ticks", "reference_ticks", "duration_s",
-    *(f"{j}_{s}" for j in JOINTS for s in JOINT_SCORES),
-    "saturated_ticks_any_motor",
-)
-STATUSES = ("completed", "stopped", "failed")
+COLUMNS = TABLE_COLUMNS
 STOP_REASONS = ("rom", "tracking", "saturation")
 SCOPES = ("all", "design_range", "beyond_design_range")
 #: The summary's names for the table's case columns (units in the names).
@@ -262,7 +251,8 @@ def _pct(fraction: float) -> str:
 def _span(lo, hi, unit: str) -> str:
     if lo is None:
         return "-"
-    text = f"{lo:.4g}" if lo == hi else f"{lo:.4g}-{hi:.4g}"
+    dash = " to " if min(lo, hi) < 0 else "-"        # -0.2 to 0.2, not -0.2-0.2
+    text = f"{lo:.4g}" if lo == hi else f"{lo:.4g}{dash}{hi:.4g}"
     return f"{text} {unit}".rstrip()
 
 
@@ -583,7 +573,7 @@ def demo_table() -> pd.DataFrame:
     --------
     >>> t = demo_table()
     >>> t.shape, int(t.in_design_range.sum()), t.status.value_counts().to_dict()
-    ((24, 63), 18, {'completed': 22, 'failed': 1, 'stopped': 1})
+    ((24, 64), 18, {'completed': 22, 'failed': 1, 'stopped': 1})
     """
     import pandas as pd
 

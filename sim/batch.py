@@ -7,7 +7,7 @@ the operations in the same order) runs on arrays with one element per case, so a
 ``N`` cases costs little more than one.
 
 Each case keeps its own numbers: its plant's own Runge-Kutta step count
-(:func:`~gonioflow.sim.integrate.substeps_for`, 35-66 per period for subject plants), its
+(:func:`~gonioflow.sim.integrate.substeps_for`, 33-64 per period for subject plants), its
 controller's model, gains, limits and friction compensation. A case needing fewer steps than
 the batch's most gets steps of length zero, which leave a state exactly unchanged, so a case's
 trajectory does not depend on the other cases in its batch, and agrees with the one-plant

@@ -10,7 +10,7 @@ How many: viscous friction makes the plant stiff. A friction mode decays at a ra
 :meth:`~gonioflow.sim.model.NukawaModel.from_subject`, whose foot link from Table 3 is only
 4.25 % of height with the robot's 11 kg at its end). By default (:func:`substeps_for`)
 ``h <= 5 ms`` and ``h * rate <= 0.75``, well inside RK4's stability interval (2.78) and accurate
-on the fast modes; Table 1's plant gets 4 steps per 0.02 s period, a subject's plant 35-66. An
+on the fast modes; Table 1's plant gets 4 steps per 0.02 s period, a subject's plant 33-64. An
 explicit ``substeps`` with ``h * rate > 2.5`` is refused as numerically unstable.
 
 Accuracy, as the tests measure it (Table 1 plant, 4 steps per period):

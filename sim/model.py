@@ -69,6 +69,8 @@ SEGMENT_LENGTH_PCT = {
 }
 DESIGN_HEIGHT_RANGE_M = (1.44, 1.85)
 DESIGN_MAX_MASS_KG = 85.0
+#: The largest controller model mass error, a fraction (9: the masses taken 10 times too large).
+MAX_MODEL_MASS_ERROR = 9.0
 # beyond these the number is not a person in metres and kilograms (a unit slip, say 170 cm)
 PLAUSIBLE_MIN_HEIGHT_M = 0.5  # below: not a person (millimetres or a typo)
 PLAUSIBLE_MIN_MASS_KG = 10.0

@@ -107,3 +107,16 @@ def test_refusals():
         replay_many(t, q, q, q, plants=[m, m], controllers=[ComputedTorqueController(m)])
     with pytest.raises(ReplayError, match="sampled every"):
         replay_many(t * 2, q, q, q, plants=[m], controllers=[ComputedTorqueController(m)])
+
+
+def test_saturated_time_counts_the_supervisors_period(heel_slide):
+    # a supervisor told another period than the controller's: as the single loop counts it
+    m = NukawaModel.table1()
+    ctrl = lambda: ComputedTorqueController(m, torque_limits_nm=(300, 100, 30))  # noqa: E731
+    args = (heel_slide.time_s, heel_slide.q_rad, heel_slide.dq_rad_s, heel_slide.ddq_rad_s2)
+    sup = dict(max_saturated_s=0.05, path_tolerance_deg=90, ts_s=0.05)
+    one = replay(*args, plant=SimPlant(m), controller=ctrl(), supervisor=Supervisor(None, **sup))
+    many = replay_many(*args, plants=[m], controllers=[ctrl()],
+                       supervisor=Supervisor(None, **sup))[0]
+    assert one.stop is not None and one.stop.reason == "saturation"
+    assert many.stop == one.stop

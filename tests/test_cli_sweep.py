@@ -182,3 +182,71 @@ def test_existing_sweep_missing_reference_and_unreachable_scheduler(refs, tmp_pa
                         "--scheduler", f"tcp://127.0.0.1:{_free_port()}"], capsys)
     assert code == 2 and "127.0.0.1" in out.err and len(out.err.strip().splitlines()) == 1
     assert time.monotonic() - start < 60
+
+
+def test_resume_refuses_a_changed_sidecar_or_gonioflow(refs, tmp_path, capsys):
+    import shutil
+
+    folder = tmp_path / "in"
+    folder.mkdir()
+    for suffix in (".csv", ".json"):
+        shutil.copy(refs[0].with_suffix(suffix), folder / f"bend_ref{suffix}")
+    ref = folder / "bend_ref.csv"
+    one = ["--heights", "1.6,1.7", "--masses", "70", *FAST, "--executor", "serial",
+           "--chunk-size", "1"]
+    out = tmp_path / "s"
+    assert _sweep([ref, "-o", out, *one], capsys)[0] == 0
+    lines = (out / "results.jsonl").read_text().splitlines(keepends=True)
+    (out / "results.jsonl").write_text(lines[0])                    # as if interrupted
+    original = ref.with_suffix(".json").read_text()
+    side = json.loads(original)
+    side["limits"]["position_rad"]["q2"][0] -= 0.1
+    ref.with_suffix(".json").write_text(json.dumps(side))
+    code, res = _sweep([ref, "-o", out, *one, "--resume"], capsys)
+    assert code == 2 and "exercises[0].position_limits_rad[1][0] differs" in res.err
+    ref.with_suffix(".json").write_text(original)
+    definition = json.loads((out / "sweep.json").read_text())
+    assert definition["gonioflow_version"] and definition["table_schema_version"] == 2
+    definition["gonioflow_version"] = "0.0.1"
+    (out / "sweep.json").write_text(json.dumps(definition))
+    code, res = _sweep([ref, "-o", out, *one, "--resume"], capsys)
+    assert code == 2 and "gonioflow_version differs" in res.err
+
+
+def test_a_finished_sweep_resumed_keeps_its_exit_code_and_rebuilds_lost_outputs(
+        tmp_path, capsys):
+    out = tmp_path / "s"
+    args = ["-o", out, "--heights", "1.7", "--masses", "70", "--executor", "serial"]
+    assert _sweep(args, capsys)[0] == 1                            # NOT safe
+    stamp = {p.name: p.stat().st_mtime_ns for p in (out / "references").iterdir()}
+    code, res = _sweep(args, capsys)                               # refused, nothing rebuilt
+    assert code == 2 and "already here" in res.err
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "references").iterdir()} == stamp
+    code, res = _sweep([*args, "--resume"], capsys)
+    assert code == 1 and "finished already" in res.out and "NOT safe" in res.out
+    table = (out / "sweep.csv").read_bytes()
+    (out / "summary.json").unlink()                                # as if cut short
+    code, res = _sweep([*args, "--resume"], capsys)
+    assert code == 1 and (out / "summary.json").is_file()
+    assert (out / "sweep.csv").read_bytes() == table
+
+
+def test_outputs_never_overwrite_inputs_and_bad_schedulers_write_nothing(refs, tmp_path,
+                                                                          capsys):
+    import shutil
+
+    folder = tmp_path / "x"
+    folder.mkdir()
+    for suffix in (".csv", ".json"):
+        shutil.copy(refs[0].with_suffix(suffix), folder / f"summary{suffix}")
+    before = (folder / "summary.json").read_bytes()
+    code, res = _sweep([folder / "summary.csv", "-o", folder, "--heights", "1.7", "--masses",
+                        "70", "--executor", "serial"], capsys)
+    assert code == 2 and "refusing to overwrite" in res.err
+    assert (folder / "summary.json").read_bytes() == before
+    assert not (folder / "sweep.json").exists()
+    pytest.importorskip("distributed")
+    code, res = _sweep([refs[0], "-o", tmp_path / "d", "--scheduler", "not an address"],
+                       capsys)
+    assert code == 2 and res.err.startswith("error: --scheduler")
+    assert not (tmp_path / "d").exists()

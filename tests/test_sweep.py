@@ -151,3 +151,22 @@ def test_settings_refusals():
     with pytest.raises(SweepError, match="torque_limits_nm"):
         SweepSettings(torque_limits_nm=(1.0, 0.0, 1.0))
     assert NukawaModel.from_subject(height_m=1.7, mass_kg=70).lengths_m[2] < 0.1
+
+
+def test_a_case_stopped_at_its_first_tick_is_a_row_and_the_task_goes_on():
+    ref = _hold_reference()
+    outside = SweepReference("wave", ref.time_s, ref.q_rad, ref.dq_rad_s, ref.ddq_rad_s2,
+                             ((0.5, 1.0), (-2.0, 0.1), (0.5, 2.2)))   # q1 starts below 0.5 rad
+    rows = run_task(SweepTask(outside, (SweepCase(0, "wave", 1.7, 70.0),
+                                        SweepCase(1, "wave", 3.5, 70.0))))
+    assert rows[0]["status"] == "stopped" and rows[0]["stop_reason"] == "rom"
+    assert rows[0]["ticks"] == 1 and rows[0]["stop_time_s"] == 0.0
+    assert math.isnan(rows[0]["hip_normalized_ise_deg2"])
+    assert rows[1]["status"] == "failed" and rows[1]["reference_ticks"] == ref.time_s.size
+
+
+def test_too_many_cases_are_refused_before_they_are_built():
+    axes = SweepAxes(heights_m=parse_axis("1.44:1.85:0.0001", name="h"),
+                     masses_kg=parse_axis("50:100:0.01", name="m"))
+    with pytest.raises(SweepError, match="more than 1000000"):
+        build_cases(axes, ["a"])

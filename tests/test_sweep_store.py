@@ -17,6 +17,7 @@ def test_rows_round_trip_exactly(tmp_path):
     store = SweepStore.open(tmp_path, DEF, resume=False)
     rows = [{"case_id": 0, "x": 0.1 + 0.2, "nan": math.nan, "s": None, "ok": True}]
     store.append(0, rows)
+    store.close()
     back = SweepStore.open(tmp_path, DEF, resume=True).rows()
     assert back[0]["x"] == 0.1 + 0.2 and math.isnan(back[0]["nan"])
     assert back[0]["s"] is None and back[0]["ok"] is True
@@ -24,8 +25,18 @@ def test_rows_round_trip_exactly(tmp_path):
         store.append(0, rows)
 
 
+def test_one_process_at_a_time_holds_a_folder(tmp_path):
+    store = SweepStore.open(tmp_path, DEF, resume=False)
+    with pytest.raises(InputError, match="another gonioflow sweep is running"):
+        SweepStore.open(tmp_path, DEF, resume=True)
+    store.close()
+    SweepStore.open(tmp_path, DEF, resume=True).close()
+
+
 def test_a_sweep_is_never_silently_overwritten(tmp_path):
-    SweepStore.open(tmp_path, DEF, resume=False).append(2, [{"case_id": 2}])
+    first = SweepStore.open(tmp_path, DEF, resume=False)
+    first.append(2, [{"case_id": 2}])
+    first.close()
     with pytest.raises(InputError, match=r"already here \(1 of 3 tasks done\); --resume"):
         SweepStore.open(tmp_path, DEF, resume=False)
     with pytest.raises(InputError, match="axes.heights_m differs"):
@@ -42,17 +53,23 @@ def test_a_torn_last_line_is_dropped_and_the_file_repaired(tmp_path):
     store = SweepStore.open(tmp_path, DEF, resume=False)
     store.append(0, [{"case_id": 0}])
     store.append(1, [{"case_id": 1}])
+    store.close()
     path = tmp_path / "results.jsonl"
     good = path.read_bytes()
-    path.write_bytes(good + b'{"task": 2, "case_ids": [2], "ro')   # a crash mid-write
+    torn = good + b'{"task": 2, "case_ids": [2], "ro'   # a crash mid-write
+    path.write_bytes(torn)
+    with pytest.raises(InputError, match="already here"):   # refused: nothing repaired
+        SweepStore.open(tmp_path, DEF, resume=False)
+    assert path.read_bytes() == torn
     again = SweepStore.open(tmp_path, DEF, resume=True)
     assert sorted(again.done) == [0, 1] and path.read_bytes() == good
     again.append(2, [{"case_id": 2}])
+    again.close()
     assert [r["case_id"] for r in SweepStore.open(tmp_path, DEF, resume=True).rows()] == [0, 1, 2]
 
 
 def test_damage_before_the_last_line_is_refused(tmp_path):
-    SweepStore.open(tmp_path, DEF, resume=False)
+    SweepStore.open(tmp_path, DEF, resume=False).close()
     path = tmp_path / "results.jsonl"
     line = json.dumps({"task": 0, "case_ids": [0], "rows": [{"case_id": 0}]})
     path.write_text("garbage\n" + line + "\n")

@@ -16,11 +16,16 @@ import math
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from gonioflow.errors import InputError
+
+if TYPE_CHECKING:
+    from gonioflow.replay.sweep import SweepCase, SweepReference, SweepSettings
 
 TABLE_CSV = "sweep.csv"
 TABLE_PARQUET = "sweep.parquet"
@@ -176,7 +181,8 @@ def refuse_outputs_over_inputs(output: Path, inputs: list[Path], exercises: list
                                  "sweep writes: refusing to overwrite it")
 
 
-def execution_from_options(executor, workers, scheduler, dask_local, chunk_size) -> dict:
+def execution_from_options(executor: str | None, workers: int | None, scheduler: str | None,
+                           dask_local: int | None, chunk_size: int) -> dict:
     """How to run the tasks, from the command's options, or a one-line refusal."""
     if chunk_size < 1:
         raise InputError("--chunk-size", f"must be >= 1, got {chunk_size}")
@@ -209,8 +215,9 @@ def execution_from_options(executor, workers, scheduler, dask_local, chunk_size)
             "dask_local": dask_local, "chunk_size": chunk_size}
 
 
-def settings_from_options(friction_compensation, path_tolerance_deg, rom_margin_deg,
-                          max_saturated_s, foot_link_m):
+def settings_from_options(friction_compensation: bool, path_tolerance_deg: float,
+                          rom_margin_deg: float, max_saturated_s: float,
+                          foot_link_m: float | None) -> SweepSettings:
     """The sweep's settings from the command's options, or a one-line refusal."""
     from gonioflow.replay.sweep import SweepError, SweepSettings
 
@@ -229,7 +236,8 @@ def settings_from_options(friction_compensation, path_tolerance_deg, rom_margin_
         raise InputError("the sweep's settings", str(exc)) from None
 
 
-def load_references(paths, folder: Path, on_rom_violation: str) -> tuple[list, list[dict]]:
+def load_references(paths: Sequence[Path], folder: Path, on_rom_violation: str
+                    ) -> tuple[list[SweepReference], list[dict]]:
     """The exercises' references and sources: the files given, or the session's in ``folder``."""
     from gonioflow.cli_replay import read_reference_input
     from gonioflow.replay.sweep import SweepReference
@@ -262,7 +270,8 @@ def _source(name: str, ref) -> dict:
             "position_limits_rad": [list(p) for p in ref.limits]}
 
 
-def session_references(folder: Path, on_rom_violation: str) -> tuple[list, list[dict]]:
+def session_references(folder: Path, on_rom_violation: str
+                       ) -> tuple[list[SweepReference], list[dict]]:
     """The bundled session's exercises as references in ``folder`` (a refusal is kept)."""
     from gonioflow.angles_csv import format_angles_csv
     from gonioflow.atomic import write_text_atomic
@@ -305,7 +314,8 @@ def session_references(folder: Path, on_rom_violation: str) -> tuple[list, list[
     return refs, sources
 
 
-def run_sweep(output: Path, refs, cases, settings, definition: dict, execution: dict, *,
+def run_sweep(output: Path, refs: list[SweepReference], cases: list[SweepCase],
+              settings: SweepSettings, definition: dict, execution: dict, *,
               resume: bool, traces: bool, built: Path | None = None) -> dict:
     """Plan, run (skipping stored tasks), store and summarize a sweep; its summary.
 
@@ -375,7 +385,8 @@ def _copy_references(built: Path, folder: Path) -> None:
         write_bytes_atomic(folder / path.name, path.read_bytes())
 
 
-def write_outputs(output: Path, rows: list[dict], definition: dict, settings) -> dict:
+def write_outputs(output: Path, rows: list[dict], definition: dict,
+                  settings: SweepSettings) -> dict:
     """The table (CSV, Parquet), summary, heat maps and report of a finished sweep."""
     import pandas as pd
 

@@ -29,13 +29,17 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from gonioflow.replay.loop import ReplayError, ReplayResult, _check_reference
 from gonioflow.replay.supervisor import JOINTS, SafetyStop, Supervisor
 from gonioflow.sim.batch import ControllerBatch, PlantBatch
+from gonioflow.sim.controller import ComputedTorqueController
+from gonioflow.sim.model import NukawaModel
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,8 +59,10 @@ class BatchReplayResult(ReplayResult):
     substeps: int = 0
 
 
-def replay_many(time_s, q_d, dq_d, ddq_d, *, plants, controllers,
-                supervisor: Supervisor | None = None) -> list[ReplayResult]:
+def replay_many(time_s: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike, *,
+                plants: Sequence[NukawaModel],
+                controllers: Sequence[ComputedTorqueController],
+                supervisor: Supervisor | None = None) -> list[BatchReplayResult]:
     """Replay one reference for each (plant, controller) pair, as fast as possible.
 
     Parameters

@@ -30,7 +30,10 @@ True
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from gonioflow.sim import _kernel
 from gonioflow.sim.controller import ComputedTorqueController, _demand, _saturate
@@ -44,7 +47,7 @@ accel_many, advance_many, ctc_many = _kernel.build(np.cos, np.sin)
 SCALAR_MAX_CASES = 12
 
 
-def stack_constants(models) -> tuple[np.ndarray, ...]:
+def stack_constants(models: Sequence[NukawaModel]) -> tuple[np.ndarray, ...]:
     """The kernel's twelve constants of each model, as twelve arrays ``(N,)``.
 
     Examples
@@ -83,7 +86,8 @@ class PlantBatch:
     [4, 50]
     """
 
-    def __init__(self, models, ts_s: float = 0.02, *, substeps: int | None = None) -> None:
+    def __init__(self, models: Sequence[NukawaModel], ts_s: float = 0.02, *,
+                 substeps: int | None = None) -> None:
         self.models = list(models)
         self.k = stack_constants(self.models)
         self.ts_s, _ = check_period(ts_s, 1)
@@ -98,7 +102,7 @@ class PlantBatch:
         """The number of plants."""
         return len(self.models)
 
-    def rest_state(self, q) -> tuple[np.ndarray, ...]:
+    def rest_state(self, q: ArrayLike) -> tuple[np.ndarray, ...]:
         """Every plant at angles ``q`` (3,), rad, at rest.
 
         Examples
@@ -113,7 +117,8 @@ class PlantBatch:
             raise SimInputError(f"q must have three angles, got {len(q)}")
         return (*(np.full(n, v) for v in q), *(np.zeros(n) for _ in range(3)))
 
-    def advance(self, state, tau, dt_s: float, *, active=None) -> tuple[np.ndarray, ...]:
+    def advance(self, state: Sequence[np.ndarray], tau: Sequence[ArrayLike], dt_s: float, *,
+                active: ArrayLike | None = None) -> tuple[np.ndarray, ...]:
         """The states after one period ``dt_s`` (the batch's ``ts_s``) under held torques.
 
         Parameters
@@ -184,7 +189,7 @@ class ControllerBatch:
     ([100.0, 200.0], 0.02)
     """
 
-    def __init__(self, controllers) -> None:
+    def __init__(self, controllers: Sequence[ComputedTorqueController]) -> None:
         self.controllers = list(controllers)
         if not self.controllers or not all(isinstance(c, ComputedTorqueController)
                                            for c in self.controllers):
@@ -211,8 +216,9 @@ class ControllerBatch:
         """The number of controllers."""
         return len(self.controllers)
 
-    def torques(self, state, q_d, dq_d, ddq_d, *, active=None) -> tuple[tuple, np.ndarray,
-                                                                         tuple]:
+    def torques(self, state: Sequence[np.ndarray], q_d: ArrayLike, dq_d: ArrayLike,
+                ddq_d: ArrayLike, *, active: ArrayLike | None = None
+                ) -> tuple[tuple, np.ndarray, tuple]:
         """Saturated torques, saturation flags ``(N, 3)`` and the law's unclipped torques.
 
         Parameters

@@ -3,8 +3,10 @@
 Prints the round-trip time per tick over loopback TCP (TORQUE out, STATE back; p50, p99), the
 ticks per second of a replay as fast as possible over TCP, and the real-time factor of the
 in-process replay of a 60 s smooth reference (repetitions of a supine leg press, as in
-``bench/plant.py``). Targets (issue 6): p99 round trip under 1 ms, over 2000 ticks per second
-over TCP, and 60 s replayed in process in under 0.2 s.
+``bench/plant.py``), best and median of several runs, next to ``sim.simulate`` of the same
+reference with the same plant (the float kernels alone, without a supervisor: the floor).
+Targets (issue 6): p99 round trip under 1 ms, over 2000 ticks per second over TCP, and 60 s
+replayed in process in under 0.2 s.
 
 The server runs in a thread on 127.0.0.1 (port 0) and is stopped before the script exits.
 
@@ -14,6 +16,7 @@ Run: ``python bench/replay.py [--seconds S]``.
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 import threading
 import time
@@ -23,7 +26,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from plant import best_of, smooth_reference  # noqa: E402
+from plant import smooth_reference  # noqa: E402
+
+RUNS = 7  # in-process timings: best and median of this many runs
 
 
 def start_server():
@@ -43,6 +48,13 @@ def start_server():
     return ready[0], stop, th
 
 
+def wall(fn) -> float:
+    """Wall time of one call of ``fn``, s."""
+    start = time.perf_counter()
+    fn()
+    return time.perf_counter() - start
+
+
 def verdict(ok: bool) -> str:
     """``met`` or ``NOT met``."""
     return "met" if ok else "NOT met"
@@ -56,7 +68,7 @@ def main() -> None:
 
     from gonioflow.replay import SimPlant, Supervisor, replay
     from gonioflow.replay.tcp import TcpPlant
-    from gonioflow.sim import ComputedTorqueController, NukawaModel
+    from gonioflow.sim import ComputedTorqueController, NukawaModel, simulate
     from gonioflow.sim.integrate import DEFAULT_TS_S
 
     model = NukawaModel.table1()
@@ -69,9 +81,13 @@ def main() -> None:
         return replay(t, q, dq, ddq, plant=plant, controller=ComputedTorqueController(model),
                       supervisor=Supervisor(None))
 
-    # in process, as fast as possible
+    # in process, as fast as possible; simulate alternating with it, under the same load
     local = run(SimPlant(model))
-    local_s = best_of(lambda: run(SimPlant(model)), repeat=3)
+    local_s, sim_s = [], []
+    for _ in range(RUNS):
+        local_s.append(wall(lambda: run(SimPlant(model))))
+        sim_s.append(wall(lambda: simulate(model, ComputedTorqueController(model), q[0], q, dq,
+                                           ddq)))
 
     # over loopback TCP
     where, stop, th = start_server()
@@ -91,7 +107,8 @@ def main() -> None:
                for k in ("q", "dq", "tau", "saturated"))
     p50, p99 = np.percentile(rtt_us, [50, 99])
     ticks_per_s = n_ticks / tcp_s
-    per60 = local_s * 60 / args.seconds
+    best, median = min(local_s), statistics.median(local_s)
+    per60 = best * 60 / args.seconds
     print(f"reference: {args.seconds:g} s smooth leg press, {n_ticks} ticks at Ts = {ts:g} s; "
           f"completed in process {local.completed}, over TCP {remote.completed}; "
           f"traces identical: {same}")
@@ -100,7 +117,9 @@ def main() -> None:
           f"target p99 < 1 ms: {verdict(p99 < 1000)}")
     print(f"replay over TCP as fast as possible: {tcp_s:.3f} s, {ticks_per_s:.0f} ticks/s; "
           f"target > 2000 ticks/s: {verdict(ticks_per_s > 2000)}")
-    print(f"replay in process: {local_s:.3f} s, real-time factor {args.seconds / local_s:.0f}; "
+    print(f"replay in process (best of {RUNS}): {best:.3f} s, real-time factor "
+          f"{args.seconds / best:.0f} (median {median:.3f} s); sim.simulate of the same reference: "
+          f"best {min(sim_s):.3f} s, median {statistics.median(sim_s):.3f} s; "
           f"target < 0.2 s per 60 s: {verdict(per60 < 0.2)}")
 
 

@@ -12,9 +12,16 @@ When the supervisor stops the replay at tick ``k``, row ``k`` (the state that tr
 the torque the controller asked for) is the last one, and the plant is not advanced further:
 the result holds ticks ``0..k`` and :attr:`ReplayResult.stop` says why.
 
-As fast as possible by default: nothing waits for the wall clock. With ``realtime=True``
-the ticks are paced to the wall clock at ``Ts``, and a tick whose torque is not ready by its
-deadline gets a safe action instead (see :mod:`gonioflow.replay.realtime`).
+As fast as possible by default: nothing waits for the wall clock. The loop then works on
+floats, and with a :class:`~gonioflow.replay.plant.SimPlant` and a plain
+:class:`~gonioflow.sim.ComputedTorqueController` it calls the integration kernel and the
+control law directly, as :func:`gonioflow.sim.simulate` does (the controller's compute time
+is then the control law's alone); any other plant or controller goes through its ``advance``
+or ``step``, with the same trace bit for bit.
+
+With ``realtime=True`` the ticks are paced to the wall clock at ``Ts``, and a tick whose
+torque is not ready by its deadline gets a safe action instead (see
+:mod:`gonioflow.replay.realtime`).
 
 Examples
 --------
@@ -32,15 +39,17 @@ Examples
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from gonioflow.replay import realtime as _rt
-from gonioflow.replay.plant import Plant
+from gonioflow.replay.plant import Plant, SimPlant
 from gonioflow.replay.realtime import RealtimeLog
 from gonioflow.replay.supervisor import SafetyStop, Supervisor
-from gonioflow.sim.controller import ComputedTorqueController
+from gonioflow.sim.controller import ComputedTorqueController, _control
+from gonioflow.sim.model import _floats3
 
 TS_TOLERANCE = 1e-6  # relative: a reference step may differ from Ts by this (CSV rounding)
 
@@ -170,33 +179,104 @@ def replay(time_s, q_d, dq_d, ddq_d, *, plant: Plant, controller: ComputedTorque
                             saturated=np.array(sats, dtype=bool), compute_s=np.array(times),
                             ts_s=ts, torque_limits_nm=controller.torque_limits_nm.copy(),
                             reference_ticks=t.size, stop=stop, realtime=log)
+    state, tau, sat, times, stop = _run(t, qd, vd, ad, plant=plant, controller=controller,
+                                        sup=sup)
+    k = times.size
+    return ReplayResult(time_s=t[:k], q_d=qd[:k], dq_d=vd[:k], q=state[:, :3].copy(),
+                        dq=state[:, 3:].copy(), tau=tau, saturated=sat, compute_s=times,
+                        ts_s=ts, torque_limits_nm=controller.torque_limits_nm.copy(),
+                        reference_ticks=t.size, stop=stop)
+
+
+def _run(t, qd, vd, ad, *, plant, controller, sup):
+    """The loop as fast as possible (see the module docstring).
+
+    It works on floats: the state is six floats ``(*q, *dq)``, the plant and the controller
+    are reached through the float-level calls of :func:`_plant_advance` and
+    :func:`_control_law`, which go straight to the kernels for a :class:`SimPlant` and a
+    :class:`ComputedTorqueController` (as :func:`gonioflow.sim.simulate` does) and through
+    the public ``advance`` and ``step`` for any other plant or controller. Returns the
+    states ``(K, 6)``, torques and saturation flags ``(K, 3)``, compute times ``(K,)`` and
+    the stop.
+    """
+    ts = controller.ts_s
     n = t.size
     rows_q, rows_v, rows_d, rows_a = qd.tolist(), vd.tolist(), ad.tolist(), t.tolist()
-    q, dq = plant.reset(rows_q[0], (0.0, 0.0, 0.0))
-    qs, dqs, taus, sats, times = [], [], [], [], []
+    s = _state6(*plant.reset(rows_q[0], (0.0, 0.0, 0.0)))
+    advance = _plant_advance(plant)
+    control, direct = _control_law(controller)
+    states, taus, sats, times = [], [], [], []  # the first three flat: 6 and 3 values a tick
     stop = None
-    step = controller.step
     for k in range(n):
-        q, dq = tuple(q), tuple(dq)
-        qs.append(q)
-        dqs.append(dq)
-        stop = sup.check_state(k, rows_a[k], q, rows_q[k])
-        tau = step(q, dq, rows_q[k], rows_v[k], rows_d[k])
-        times.append(controller.compute_times_s[-1])
-        sat = controller.last_saturated.tolist()
-        taus.append(tau.tolist())
-        sats.append(sat)
+        states += s
+        stop = sup.check_state(k, rows_a[k], s[:3], rows_q[k])
+        t1, t2, t3, s1, s2, s3, compute_s = control(s, rows_q[k], rows_v[k], rows_d[k])
+        times.append(compute_s)
+        taus += (t1, t2, t3)
+        sats += (s1, s2, s3)
         if stop is None:
-            stop = sup.check_torque(k, rows_a[k], sat)
+            stop = sup.check_torque(k, rows_a[k], (s1, s2, s3))
         if stop is not None or k == n - 1:
             break
-        q, dq = plant.advance(taus[-1], ts)
-    k = len(qs)
-    return ReplayResult(time_s=t[:k], q_d=qd[:k], dq_d=vd[:k], q=np.array(qs),
-                        dq=np.array(dqs), tau=np.array(taus),
-                        saturated=np.array(sats, dtype=bool), compute_s=np.array(times),
-                        ts_s=ts, torque_limits_nm=controller.torque_limits_nm.copy(),
-                        reference_ticks=n, stop=stop)
+        s = advance(t1, t2, t3, ts)
+    if direct:  # what step would have left on the controller
+        controller.compute_times_s.extend(times)
+        controller.last_saturated = np.array((s1, s2, s3))
+    return (np.array(states).reshape(-1, 6), np.array(taus).reshape(-1, 3),
+            np.array(sats, dtype=bool).reshape(-1, 3), np.array(times), stop)
+
+
+def _state6(q, dq) -> tuple[float, ...]:
+    """A plant's state as six finite floats ``(*q, *dq)``."""
+    return (*_floats3(q, "q"), *_floats3(dq, "dq"))
+
+
+def _plain(obj, cls, name: str) -> bool:
+    """Whether ``obj`` is a ``cls`` with ``cls``'s own method ``name`` (not overridden)."""
+    return (isinstance(obj, cls) and getattr(type(obj), name) is getattr(cls, name)
+            and name not in getattr(obj, "__dict__", {}))
+
+
+def _plant_advance(plant):
+    """``advance(t1, t2, t3, dt_s) -> (*q, *dq)``: the plant's ``advance`` on floats."""
+    if _plain(plant, SimPlant, "advance"):
+        return plant._advance  # the Runge-Kutta kernel on floats, the state kept by the plant
+
+    def advance(t1, t2, t3, dt_s):
+        return _state6(*plant.advance([t1, t2, t3], dt_s))
+
+    return advance
+
+
+def _control_law(controller):
+    """The controller on floats, and whether it calls the control law directly.
+
+    ``control(s, q_d, dq_d, ddq_d) -> (t1, t2, t3, s1, s2, s3, compute_s)``: the torques, the
+    saturation flags and the compute time. Directly for a :class:`ComputedTorqueController`
+    whose ``step`` is not overridden: ``compute_s`` is then the time of the law alone
+    (``time.perf_counter`` around it, as in :func:`gonioflow.sim.simulate`), and the caller
+    updates the controller's ``compute_times_s`` and ``last_saturated`` as ``step`` would.
+    Otherwise through ``step``, which times itself.
+    """
+    if not _plain(controller, ComputedTorqueController, "step"):
+        step = controller.step
+
+        def control(s, r, v, a):
+            tau = step(s[:3], s[3:], r, v, a)
+            return (*tau.tolist(), *controller.last_saturated.tolist(),
+                    controller.compute_times_s[-1])
+
+        return control, False
+    plan, clock, isfinite = controller._plan, time.perf_counter, math.isfinite
+
+    def control(s, r, v, a):
+        if not isfinite(s[0] + s[1] + s[2] + s[3] + s[4] + s[5]):  # refused as step does
+            _state6(s[:3], s[3:])
+        start = clock()
+        out = _control(plan, *s, *r, *v, *a)
+        return (*out, clock() - start)
+
+    return control, True
 
 
 def _check_reference(time_s, q_d, dq_d, ddq_d, ts: float):

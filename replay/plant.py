@@ -25,6 +25,7 @@ True
 
 from __future__ import annotations
 
+import math
 from typing import Protocol
 
 from gonioflow.sim import _kernel
@@ -114,6 +115,17 @@ class SimPlant:
         >>> max(abs(v) for v in dq) < 1e-12
         True
         """
-        n = self.substeps(dt_s)
-        self._s = _kernel.advance(self.model._k, *self._s, *_floats3(tau, "tau"), dt_s / n, n)
-        return self._s[:3], self._s[3:]
+        s = self._advance(*_floats3(tau, "tau"), dt_s)
+        return s[:3], s[3:]
+
+    def _advance(self, t1: float, t2: float, t3: float, dt_s: float) -> tuple[float, ...]:
+        """:meth:`advance` on three floats; the new state as six floats ``(*q, *dq)``.
+
+        The replay loop's fast path (:mod:`gonioflow.replay.loop`). Torques that are not
+        finite are refused as :meth:`advance` refuses them.
+        """
+        if not math.isfinite(t1 + t2 + t3):  # NaN or inf (or a finite overflow: let it by)
+            _floats3((t1, t2, t3), "tau")
+        n = self._steps.get(dt_s) or self.substeps(dt_s)
+        self._s = _kernel.advance(self.model._k, *self._s, t1, t2, t3, dt_s / n, n)
+        return self._s

@@ -162,6 +162,9 @@ class Supervisor:
             self.position_limits_rad = tuple(pairs)
         self._tol_rad = math.radians(self.path_tolerance_deg)
         self._margin_rad = math.radians(self.rom_margin_deg)
+        m = self._margin_rad  # the range of motion widened by the margin, per joint
+        self._rom_rad = None if self.position_limits_rad is None else tuple(
+            (lo - m, hi + m) for lo, hi in self.position_limits_rad)
         self._sat_ticks = [0, 0, 0]
         self.stop: SafetyStop | None = None
 
@@ -198,19 +201,25 @@ class Supervisor:
         """
         if self.stop is not None:
             return self.stop
-        if self.position_limits_rad is not None:
-            m = self._margin_rad
-            for j, (v, (lo, hi)) in enumerate(zip(q, self.position_limits_rad, strict=True)):
-                if v < lo - m or v > hi + m:
-                    bound = lo - m if v < lo - m else hi + m
-                    return self._latch("rom", tick, time_s, j, math.degrees(v),
-                                       math.degrees(bound), "deg")
+        # each check first decides the usual tick (all inside) at once; a joint outside, or a
+        # NaN (never inside, never tripping), takes the loop that finds which and how far
+        q1, q2, q3 = q
+        if self._rom_rad is not None:
+            (lo1, hi1), (lo2, hi2), (lo3, hi3) = self._rom_rad
+            if not (lo1 <= q1 <= hi1 and lo2 <= q2 <= hi2 and lo3 <= q3 <= hi3):
+                for j, (v, (lo, hi)) in enumerate(zip(q, self._rom_rad, strict=True)):
+                    if v < lo or v > hi:
+                        return self._latch("rom", tick, time_s, j, math.degrees(v),
+                                           math.degrees(lo if v < lo else hi), "deg")
+        tol = self._tol_rad
+        if abs(q_d[0] - q1) <= tol and abs(q_d[1] - q2) <= tol and abs(q_d[2] - q3) <= tol:
+            return None
         worst, joint = -1.0, 0
         for j in range(3):
             e = abs(q_d[j] - q[j])
             if e > worst:
                 worst, joint = e, j
-        if worst > self._tol_rad:
+        if worst > tol:
             return self._latch("tracking", tick, time_s, joint, math.degrees(worst),
                                self.path_tolerance_deg, "deg")
         return None
@@ -226,6 +235,9 @@ class Supervisor:
         """
         if self.stop is not None:
             return self.stop
+        if not (saturated[0] or saturated[1] or saturated[2]):
+            self._sat_ticks[:] = (0, 0, 0)  # the usual tick: no motor saturated, none held
+            return None
         worst = None
         for j in range(3):
             self._sat_ticks[j] = self._sat_ticks[j] + 1 if saturated[j] else 0

@@ -248,3 +248,88 @@ def test_any_plant_with_reset_and_advance_gives_the_same_trace(heel_slide):
     b = replay(ref.time_s, ref.q_rad, ref.dq_rad_s, ref.ddq_rad_s2, plant=NumpyPlant(m),
                controller=ComputedTorqueController(m), supervisor=Supervisor(None, **BIG))
     assert np.abs(a.q - b.q).max() <= 1e-12 and np.abs(a.tau - b.tau).max() <= 1e-9
+
+
+class WrappedPlant:
+    """A SimPlant behind the two public calls only: not a SimPlant, so the generic path."""
+
+    def __init__(self, model):
+        self.inner = SimPlant(model)
+
+    def reset(self, q0, dq0):
+        return self.inner.reset(q0, dq0)
+
+    def advance(self, tau, dt_s):
+        return self.inner.advance(tau, dt_s)
+
+
+class SteppedController(ComputedTorqueController):
+    """The same controller with its own ``step``: the loop must call it, not the law."""
+
+    def step(self, q, dq, q_d, dq_d=None, ddq_d=None):
+        self.calls = getattr(self, "calls", 0) + 1
+        return super().step(q, dq, q_d, dq_d, ddq_d)
+
+
+def _stop_cases(heel_slide):
+    """(reference, plant model, controller model, controller options, supervisor) per case."""
+    plant = NukawaModel.table1()
+    light = plant.scaled(mass=1 / 3)
+    hold = _hold((0.0, 0.0, 90.0), 2.0)
+    limits = [(v - np.radians(0.5), v + np.radians(0.5)) for v in np.radians([0.0, 0.0, 90.0])]
+    t, q, dq, ddq = _hold((0.0, 0.0, 90.0), 1.0)
+    step = (t, q + np.where(t[:, None] > 0, 1.0, 0.0), dq, ddq)  # 57 deg off: saturation
+    ref = (heel_slide.time_s, heel_slide.q_rad, heel_slide.dq_rad_s, heel_slide.ddq_rad_s2)
+    return {
+        "completed": (ref, plant, plant, dict(torque_limits_nm=(300.0, 60.0, 15.0)),
+                      lambda: Supervisor(None, **BIG)),
+        "tracking": (hold, plant, light, {}, lambda: Supervisor(None, path_tolerance_deg=2.0,
+                                                                max_saturated_s=1e6)),
+        "rom": (hold, plant, light, {}, lambda: Supervisor(limits, rom_margin_deg=1.0, **BIG)),
+        "saturation": (step, plant, plant, {}, lambda: Supervisor(None, path_tolerance_deg=1e6,
+                                                                  max_saturated_s=0.1)),
+    }
+
+
+@pytest.mark.parametrize("case", ["completed", "tracking", "rom", "saturation"])
+def test_fast_path_and_generic_path_give_identical_traces_and_stops(heel_slide, case):
+    # SimPlant + ComputedTorqueController go straight to the float kernels; a wrapped plant
+    # and a controller with its own step go through advance() and step(): bit for bit the same
+    ref, plant, ctrl_model, ctc, sup = _stop_cases(heel_slide)[case]
+    runs = {}
+    for name, make_plant, make_ctrl in [("fast", SimPlant, ComputedTorqueController),
+                                        ("plant", WrappedPlant, ComputedTorqueController),
+                                        ("controller", SimPlant, SteppedController),
+                                        ("both", WrappedPlant, SteppedController)]:
+        p, c = make_plant(plant), make_ctrl(ctrl_model, **ctc)
+        runs[name] = (replay(*ref, plant=p, controller=c, supervisor=sup()), p, c)
+    fast = runs["fast"][0]
+    assert fast.completed == (case == "completed")
+    assert case == "completed" or fast.stop.reason == case
+    for name, (r, p, c) in runs.items():
+        for field in ("time_s", "q_d", "dq_d", "q", "dq", "tau", "saturated"):
+            a, b = getattr(fast, field), getattr(r, field)
+            assert a.dtype == b.dtype and a.shape == b.shape, (name, field)
+            assert a.tobytes() == b.tobytes(), (name, field)
+        assert r.stop == fast.stop and r.reference_ticks == fast.reference_ticks
+        assert r.compute_s.shape == (r.n_ticks,) and np.all(r.compute_s > 0)
+        # what the controller and the plant are left with does not depend on the path
+        assert len(c.compute_times_s) == r.n_ticks
+        assert c.compute_times_s == r.compute_s.tolist()
+        assert c.last_saturated.dtype == bool
+        np.testing.assert_array_equal(c.last_saturated, r.saturated[-1])
+        inner = p.inner if isinstance(p, WrappedPlant) else p
+        assert inner._s == (*r.q[-1].tolist(), *r.dq[-1].tolist())
+        if isinstance(c, SteppedController):
+            assert c.calls == r.n_ticks
+
+
+def test_the_fast_path_is_taken_for_a_simplant_and_the_plain_controller_only():
+    from gonioflow.replay.loop import _control_law, _plant_advance
+
+    m = NukawaModel.table1()
+    plant = SimPlant(m)
+    assert _plant_advance(plant) == plant._advance
+    assert not isinstance(getattr(_plant_advance(WrappedPlant(m)), "__self__", None), SimPlant)
+    assert _control_law(ComputedTorqueController(m))[1] is True
+    assert _control_law(SteppedController(m))[1] is False

@@ -33,6 +33,7 @@ LAZY_COMMANDS = {
     "run": "gonioflow.cli_run:run",
     "table6": "gonioflow.cli_table6:table6",
     "sweep": "gonioflow.cli_sweep:sweep",
+    "tune": "gonioflow.cli_tune:tune",
 }
 
 

@@ -1,0 +1,262 @@
+"""``gonioflow tune``: gains Kp and Td for the lowest worst tracking error, no motor saturated.
+
+The command around :mod:`gonioflow.replay.tune` (the search, the feasibility rule and the
+objective are described there), with the references, settings and executors of
+``gonioflow sweep`` (:mod:`gonioflow.cli_sweep`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import click
+
+from gonioflow.cli_sweep import (
+    axis_options,
+    execution_from_options,
+    load_references,
+    settings_from_options,
+)
+from gonioflow.errors import InputError
+
+TUNE_JSON = "tune.json"
+CANDIDATES_CSV = "tune_candidates.csv"
+REFERENCES_DIR = "references"
+#: The design range's corners (1.44-1.85 m, 50-85 kg): on the bundled session the worst
+#: tracking is at the small light corner and the largest torque at the tall heavy one.
+DEFAULT_HEIGHTS = "1.44,1.85"
+DEFAULT_MASSES = "50,85"
+
+
+@click.command("tune")
+@click.argument("references", nargs=-1, type=click.Path(path_type=Path))
+@click.option("-o", "--output", type=click.Path(path_type=Path), required=True,
+              help="Folder for tune.json and tune_candidates.csv (and references/ when no "
+                   "REFERENCES are given).")
+@axis_options
+@click.option("--model-mass-error", default="0", show_default=True,
+              help="Judge every candidate with the controller's masses off by each of these "
+                   "fractions too, e.g. -0.2,0,0.2.")
+@click.option("--kp-range", default="10:3000", show_default=True,
+              help="Kp bounds, 1/s^2: LOW:HIGH (or one value to fix Kp).")
+@click.option("--td-range", default="0.01:1", show_default=True,
+              help="Td bounds, s: LOW:HIGH (or one value to fix Td).")
+@click.option("--grid", type=int, default=8, show_default=True,
+              help="Values per gain in the coarse log-spaced grid.")
+@click.option("--rounds", type=int, default=2, show_default=True,
+              help="Zoom rounds around the best feasible candidate (0: the grid only).")
+@click.option("--zoom", type=int, default=5, show_default=True,
+              help="Values per gain in a zoom round.")
+def tune(references: tuple[Path, ...], output: Path, heights: str, masses: str, sexes: str,
+         foot_link_m: float | None, friction_compensation: bool, path_tolerance_deg: float,
+         rom_margin_deg: float, on_rom_violation: str, executor: str | None,
+         workers: int | None, scheduler: str | None, dask_local: int | None, chunk_size: int,
+         model_mass_error: str, kp_range: str, td_range: str, grid: int, rounds: int,
+         zoom: int) -> None:
+    """Search Kp and Td: the lowest worst normalized ISE with no motor ever saturated.
+
+    REFERENCES are Reference CSVs (each with its sidecar); without any, the bundled session's
+    exercises are built (and kept in DIR/references/); a refused one, as exercises 4 and 5
+    are by default, is skipped: no gain can help it. Every candidate is replayed for every
+    subject (--heights x --masses x --sex, by default the design range's four corners) on
+    every exercise. A candidate is feasible when every case runs to the end (no
+    range-of-motion stop) and no motor saturates; its objective is the worst normalized ISE over
+    joints, subjects and exercises. The replays are supervised with the range-of-motion check
+    and --rom-margin-deg, with the tracking tolerance relaxed to 180 deg and the saturation
+    time never reached; --path-tolerance-deg only reports whether the worst error stays
+    within it. The search: a coarse log grid (--grid x --grid over --kp-range x --td-range)
+    plus the paper's Kp 150, Td 0.1, then --rounds zoom rounds around the best.
+
+    Writes DIR/tune_candidates.csv (one row per candidate) and DIR/tune.json (the best, the
+    paper's gains, every candidate); refuses a DIR that has them already. Prints the best
+    against the paper's gains. Exits 1 when no candidate is feasible (the files are written).
+
+    The defaults on the bundled session take about 2 min 15 s on 2 idle cores (--executor
+    process, the default: 4 min 10 s of CPU, so longer when other jobs share the cores), and
+    about 30 s with --foot-link-m 0.3278 --friction-compensation (fewer Runge-Kutta steps).
+    """
+    from gonioflow.replay.sweep import SweepError, parse_axis
+    from gonioflow.replay.tune import TuneError, check_search, check_subjects, subject_grid
+
+    execution = execution_from_options(executor, workers, scheduler, dask_local, chunk_size)
+    settings = settings_from_options(friction_compensation, path_tolerance_deg, rom_margin_deg,
+                                     0.2, foot_link_m)
+    try:
+        sex_list = tuple(s.strip() for s in sexes.split(",") if s.strip())
+        subjects = subject_grid(parse_axis(heights, name="--heights"),
+                                parse_axis(masses, name="--masses"), sex_list or ("",))
+        subjects = check_subjects(subjects, settings)
+        errors = parse_axis(model_mass_error, name="--model-mass-error")
+        search = check_search(_range(kp_range, "--kp-range"), _range(td_range, "--td-range"),
+                              grid, rounds, zoom, errors)
+    except (SweepError, TuneError) as exc:
+        raise InputError("the tuning's options", _option_names(str(exc))) from None
+    if output.exists() and not output.is_dir():
+        raise InputError(str(output), "exists and is not a folder")
+    for name in (TUNE_JSON, CANDIDATES_CSV):
+        if (output / name).exists():
+            raise InputError(str(output / name), "exists already: choose another -o folder "
+                             "or remove it (tune does not overwrite)")
+    with tempfile.TemporaryDirectory() as built:
+        refs, sources = load_references(references, Path(built), on_rom_violation)
+        result, elapsed = _run(refs, subjects, settings, search, execution, output)
+        if not references:  # the bundled session's, built for the run: kept in DIR/references
+            _copy_references(Path(built), output / REFERENCES_DIR)
+            sources = [_portable(x, Path(built)) for x in sources]
+    _write_outputs(output, result, sources, execution, elapsed)
+    click.echo(_summary_table(result))
+    click.echo(result.verdict)
+    for edge in result.edges:
+        click.echo(f"note: the best has {edge}: the optimum may lie beyond it (widen the range)")
+    if result.best is not None and result.best.within_path_tolerance is False:
+        click.echo(f"note: the best's worst tracking error, {result.best.max_abs_error_deg:.3g} "
+                   f"deg, is over the path tolerance {settings.path_tolerance_deg:g} deg: a "
+                   "replay under the usual supervisor would be stopped on tracking")
+    click.echo(f"{len(result.candidates)} candidates in {elapsed:.1f} s; written: "
+               f"{output / TUNE_JSON}, {output / CANDIDATES_CSV}")
+    if result.best is None:
+        raise SystemExit(1)
+
+
+def _run(refs, subjects, settings, search: dict, execution: dict, output: Path):
+    """Tune on the executor of the options: the result and the time it took, s."""
+    from gonioflow.replay.executors import ExecutorError
+    from gonioflow.replay.tune import TuneError, tune_gains
+
+    start = time.monotonic()
+
+    def progress(text: str) -> None:
+        click.echo(f"[{time.monotonic() - start:6.1f} s] {text}", err=True)
+
+    try:
+        result = tune_gains(refs, subjects, settings, kp_range=search["kp_range"],
+                            td_range=search["td_range"], grid=search["grid"],
+                            rounds=search["rounds"], zoom=search["zoom"],
+                            model_mass_errors=search["model_mass_errors"],
+                            run=_runner(execution), chunk_size=execution["chunk_size"],
+                            progress=progress)
+    except TuneError as exc:
+        raise InputError("the tuning", str(exc)) from None
+    except ExecutorError as exc:
+        raise InputError(str(output), f"the tuning could not run: {exc}") from None
+    return result, time.monotonic() - start
+
+
+def _copy_references(built: Path, folder: Path) -> None:
+    from gonioflow.atomic import write_bytes_atomic
+
+    for path in sorted(built.iterdir()):
+        write_bytes_atomic(folder / path.name, path.read_bytes())
+
+
+def _portable(source: dict, built: Path) -> dict:
+    """A source whose file was built in ``built``, named as kept: references/NAME."""
+    out = dict(source)
+    for key in ("file", "sidecar"):
+        if out.get(key) and Path(out[key]).parent == built:
+            out[key] = f"{REFERENCES_DIR}/{Path(out[key]).name}"
+    return out
+
+
+def _range(text: str, name: str) -> tuple[float, float]:
+    """``"LOW:HIGH"`` or one value as a (low, high) pair; checked by the tuner."""
+    from gonioflow.replay.tune import TuneError
+
+    parts = [p.strip() for p in str(text).split(":")]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise TuneError(f"{name}: {text!r} is not LOW:HIGH (two numbers) or one number"
+                        ) from None
+    if len(values) == 1:
+        values *= 2
+    if len(values) != 2:
+        raise TuneError(f"{name}: {text!r} is not LOW:HIGH (two numbers) or one number")
+    if not all(math.isfinite(v) and v > 0 for v in values) or values[0] > values[1]:
+        raise TuneError(f"{name}: {text!r} needs 0 < LOW <= HIGH")
+    return values[0], values[1]
+
+
+def _option_names(message: str) -> str:
+    """The tuner's argument names as the command's options, in a refusal."""
+    for arg, option in (("grid ", "--grid "), ("rounds ", "--rounds "), ("zoom ", "--zoom "),
+                        ("model_mass_errors ", "--model-mass-error ")):
+        if message.startswith(arg):
+            return option + message[len(arg):]
+    return message
+
+
+def _runner(execution: dict):
+    """Tasks to their rows, on the executor the options chose (in the tasks' order)."""
+    from gonioflow.replay.executors import run_tasks
+    from gonioflow.replay.sweep import run_task
+
+    def run(tasks):
+        done = dict(run_tasks(run_task, tasks, executor=execution["executor"],
+                              workers=execution["workers"], scheduler=execution["scheduler"],
+                              dask_local=execution["dask_local"]))
+        return [done[i] for i in range(len(tasks))]
+
+    return run
+
+
+def _write_outputs(output: Path, result, sources: list[dict], execution: dict,
+                  elapsed_s: float) -> None:
+    """DIR/tune_candidates.csv, then DIR/tune.json, each written atomically."""
+    import pandas as pd
+
+    from gonioflow import __version__
+    from gonioflow.atomic import write_text_atomic
+
+    table = pd.DataFrame([c.row() for c in result.candidates])
+    write_text_atomic(output / CANDIDATES_CSV, table.to_csv(index=False))
+    doc = result.to_dict() | {
+        "references": sources, "execution": execution, "elapsed_s": round(elapsed_s, 3),
+        "gonioflow_version": __version__, "outputs": {"candidates": CANDIDATES_CSV}}
+    write_text_atomic(output / TUNE_JSON, json.dumps(doc, indent=2, allow_nan=False) + "\n")
+
+
+def _summary_table(result) -> str:
+    """The best candidate against the paper's gains, as a small fixed-width table."""
+    head = ("", "Kp 1/s^2", "Td s", "Kd 1/s", "feasible", "worst nISE deg^2",
+            "peak torque % limit", "max error deg", "worst case")
+    rows = [head]
+    for label, c in (("best", result.best), ("paper (Table 1)", result.paper)):
+        if c is None:
+            rows.append((label, "-", "-", "-", "none", "-", "-", "-", "-"))
+            continue
+        rows.append((
+            label, f"{c.kp:g}", f"{c.td_s:g}", f"{c.kd_per_s:.4g}",
+            "yes" if c.feasible else "no: " + (c.why_infeasible or ""),
+            "-" if c.objective_deg2 is None else f"{c.objective_deg2:.4g}",
+            "-" if c.peak_torque is None else f"{c.peak_torque.value:.1f} "
+                                              f"({c.peak_torque.joint})",
+            "-" if c.max_abs_error_deg is None else f"{c.max_abs_error_deg:.3g}",
+            "-" if c.worst is None else c.worst.text))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head) - 1)]
+    return "\n".join("  ".join(v.ljust(w) for v, w in zip(r[:-1], widths, strict=True))
+                     + "  " + r[-1] for r in rows)
+
+
+# tune's own subjects (the design range's corners), tolerance (reported only) and chunks;
+# no --max-saturated-s (any saturated tick makes a candidate infeasible)
+_OWN = {
+    "heights": click.Option(["--heights"], default=DEFAULT_HEIGHTS, show_default=True,
+                            help="Subject heights, m: a,b,c, start:stop:step or one "
+                                 "(subjects: heights x masses x sexes)."),
+    "masses": click.Option(["--masses"], default=DEFAULT_MASSES, show_default=True,
+                           help="Body masses, kg (the robot was designed for up to 85 kg)."),
+    "chunk_size": click.Option(
+        ["--chunk-size"], type=int, default=1024, show_default=True,
+        help="Cases replayed together (one task): by default one task per exercise and "
+             "round; results do not depend on it."),
+    "path_tolerance_deg": click.Option(
+        ["--path-tolerance-deg"], type=float, default=10.0, show_default=True,
+        help="Report whether the worst tracking error stays within this (the objective's "
+             "replays are not stopped on tracking)."),
+}
+tune.params = [_OWN.get(p.name, p) for p in tune.params if p.name != "max_saturated_s"]

@@ -51,12 +51,15 @@ DEFAULT_MASSES = "50,85"
               help="Zoom rounds around the best feasible candidate (0: the grid only).")
 @click.option("--zoom", type=int, default=5, show_default=True,
               help="Values per gain in a zoom round.")
+@click.option("--min-damping", type=float, default=0.5, show_default=True,
+              help="Refuse gains whose nominal sampled error dynamics are damped less than "
+                   "this (the paper's 150, 0.1: 0.59; 0 keeps every stable pair).")
 def tune(references: tuple[Path, ...], output: Path, heights: str, masses: str, sexes: str,
          foot_link_m: float | None, friction_compensation: bool, path_tolerance_deg: float,
          rom_margin_deg: float, on_rom_violation: str, executor: str | None,
          workers: int | None, scheduler: str | None, dask_local: int | None, chunk_size: int,
          model_mass_error: str, kp_range: str, td_range: str, grid: int, rounds: int,
-         zoom: int) -> None:
+         zoom: int, min_damping: float) -> None:
     """Search Kp and Td: the lowest worst normalized ISE with no motor ever saturated.
 
     REFERENCES are Reference CSVs (each with its sidecar); without any, the bundled session's
@@ -93,6 +96,9 @@ def tune(references: tuple[Path, ...], output: Path, heights: str, masses: str, 
         errors = parse_axis(model_mass_error, name="--model-mass-error")
         search = check_search(_range(kp_range, "--kp-range"), _range(td_range, "--td-range"),
                               grid, rounds, zoom, errors)
+        if not (math.isfinite(min_damping) and min_damping < 1.0):
+            raise TuneError(f"--min-damping must be a number below 1, got {min_damping}")
+        search["min_damping"] = min_damping
     except (SweepError, TuneError) as exc:
         raise InputError("the tuning's options", _option_names(str(exc))) from None
     if output.exists() and not output.is_dir():
@@ -138,7 +144,7 @@ def _run(refs, subjects, settings, search: dict, execution: dict, output: Path):
                             rounds=search["rounds"], zoom=search["zoom"],
                             model_mass_errors=search["model_mass_errors"],
                             run=_runner(execution), chunk_size=execution["chunk_size"],
-                            progress=progress)
+                            progress=progress, min_damping=search["min_damping"])
     except TuneError as exc:
         raise InputError("the tuning", str(exc)) from None
     except ExecutorError as exc:

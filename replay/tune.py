@@ -74,25 +74,28 @@ boundary, where the sampled loop rings at half the sampling rate: the best gains
 closed-loop pole at -0.85 (``Kp`` 3000, ``Td`` 0.0316 s) or at -0.70 +- 0.48j (7814, 0.0118 s),
 an error that changes sign every tick and shrinks by only 15 % per tick (the paper's gains:
 0.84 +- 0.18j, slow but smooth). No sensor noise, delay or unmodelled dynamics are
-simulated: treat such gains as an upper bound, and judge them with ``model_mass_errors`` at
-least.
+simulated, so such gains are an upper bound at best. **By default a candidate must also have a
+well-damped nominal sampled loop**: :func:`sampled_damping` (the damping ratio of the double
+integrator's sampled poles under the gains) at least ``min_damping`` = 0.5 (the paper's gains:
+0.59; the ringing gains above: 0.05), or it is infeasible ("underdamped"). ``min_damping=0``
+keeps every stable pair; judge the result with ``model_mass_errors`` too.
 
 On the bundled session (exercises 1, 2, 3 and 6; 4 and 5 are refused references), the design
 range's corners (1.44 and 1.85 m x 50 and 85 kg) and the command's defaults (``Kp`` 10-3000,
-``Td`` 0.01-1 s, grid 8, 2 zoom rounds):
+``Td`` 0.01-1 s, grid 8, 2 zoom rounds, ``min_damping`` 0.5):
 
-- Table 3's foot (4.25 % of height, the default plants): best ``Kp`` 3000, ``Td`` 0.0316 s,
-  worst normalized ISE 25.8 deg^2 (exercise 3, 1.44 m, 50 kg, ankle; worst error 11.6 deg),
-  against 218.7 deg^2 (worst error 29.6 deg) for the paper's gains: 8.5 times lower, but the
-  friction-dominated ankle still passes the usual 10 deg tolerance. Widening ``Kp`` to
-  10-10000 gives 7814 and 0.0118 s: 5.5 deg^2, worst error 6.8 deg.
-- Table 1's foot link (0.3278 m) and friction compensation: best ``Kp`` 3000, ``Td`` 0.0316
-  s, 0.00033 deg^2 (worst error 0.086 deg) against 0.204 deg^2 (1.9 deg) for the paper's
-  gains; with ``model_mass_errors`` -0.2, 0, 0.2: ``Kp`` 3000, ``Td`` 0.0268 s, 0.021 deg^2
-  against 9.5 deg^2 for the paper's gains.
+- Table 1's foot link (``--foot-link-m 0.3278``) and friction compensation: best ``Kp`` 1996,
+  ``Td`` 0.0316 s (damping 0.67), worst normalized ISE 0.00097 deg^2 (worst error 0.15 deg),
+  against 0.204 deg^2 (1.9 deg) for the paper's gains; 25 s on 2 cores.
+- Table 3's foot (4.25 % of height, the default plants): the same gains, 44.5 deg^2 (exercise
+  3, 1.44 m, 50 kg, ankle; worst error 13.9 deg) against 218.7 deg^2 (29.6 deg) for the
+  paper's gains: 4.9 times lower, but the friction-dominated ankle still passes the usual
+  10 deg tolerance; 2 min on 2 cores.
+- Without the damping constraint (``min_damping=0``) the search runs to the edge of the range
+  (``Kp`` 3000, ``Td`` 0.0316 s: damping 0.05, the ringing gains above): 0.00033 deg^2 with
+  Table 1's foot, 25.8 deg^2 with Table 3's.
 
-In every setup the best peak torque stays under 100 % (the hip motor, 74-98 %). The command
-takes about 2 min 15 s with Table 3's foot and 30 s with Table 1's on 2 idle cores.
+In every setup the best peak torque stays under 100 % (the hip motor, 74-98 %).
 
 Examples
 --------
@@ -103,10 +106,12 @@ Examples
 >>> ref = SweepReference("hold", t, q, 0 * q, 0 * q, ((-1.0, 2.0), (-2.0, 0.5), (1.0, 2.0)))
 >>> res = tune_gains([ref], [Subject(1.7, 70.0)], SweepSettings(), grid=2, rounds=0)
 >>> [(c.kp, c.td_s, c.feasible) for c in res.candidates]
-[(10.0, 0.01, True), (10.0, 1.0, True), (3000.0, 0.01, True), (3000.0, 1.0, False),
+[(10.0, 0.01, False), (10.0, 1.0, True), (3000.0, 0.01, False), (3000.0, 1.0, False),
  (150.0, 0.1, True)]
+>>> res.candidates[0].why_infeasible      # held perfectly, but Td < Ts / 2 would ring
+'sampled damping -0.00 below 0.5'
 >>> res.candidates[3].why_infeasible      # Kd Ts = 60: the sampled loop is unstable
-'1 of 1 case saturated a motor'
+'sampled damping -0.79 below 0.5; 1 of 1 case saturated a motor'
 >>> res.best is not None and res.best.objective_deg2 < 1e-12
 True
 """
@@ -145,6 +150,8 @@ DEFAULT_TD_RANGE = (0.01, 1.0)
 DEFAULT_GRID = 8
 DEFAULT_ROUNDS = 2
 DEFAULT_ZOOM = 5
+#: The least damping ratio of the nominal sampled error dynamics (:func:`sampled_damping`).
+DEFAULT_MIN_DAMPING = 0.5
 PAPER_GAINS = (TABLE1_KP, TABLE1_TD_S)
 SIGNIFICANT_DIGITS = 4
 MAX_GRID = 100
@@ -281,6 +288,10 @@ class Candidate:
         Per exercise, the worst normalized ISE (None unless all its cases completed).
     why_infeasible : str or None
         Why it is not feasible, in words.
+    damping : float or None
+        :func:`sampled_damping` of the gains at the settings' ``Ts``.
+    underdamped : bool
+        ``damping`` is below the search's ``min_damping`` (then not feasible).
 
     Examples
     --------
@@ -305,6 +316,8 @@ class Candidate:
     stopped: dict = field(default_factory=dict)
     by_exercise: dict = field(default_factory=dict)
     why_infeasible: str | None = None
+    damping: float | None = None
+    underdamped: bool = False
 
     @property
     def kd_per_s(self) -> float:
@@ -318,8 +331,8 @@ class Candidate:
 
     @property
     def reasons(self) -> tuple[str, ...]:
-        """Short reason codes: ``saturated``, ``stopped: rom``, ``failed``, ``not finite``."""
-        out = []
+        """Reason codes: ``underdamped``, ``saturated``, ``stopped: rom``, ``failed``, ..."""
+        out = ["underdamped"] if self.underdamped else []
         if self.saturated:
             out.append("saturated")
         out += [f"stopped: {r}" for r in sorted(self.stopped)]
@@ -528,6 +541,38 @@ def _check_range(value, name: str) -> tuple[float, float]:
     return lo, hi
 
 
+def sampled_damping(kp: float, td_s: float, ts_s: float = 0.02) -> float:
+    """Damping ratio of the nominal sampled error dynamics under the gains, the worst pole's.
+
+    With the model exact (and friction compensated) each joint's error is a double integrator
+    driven by the PD law through a zero-order hold of ``Ts``: ``e[k+1] = A e[k]`` with the
+    characteristic polynomial ``z^2 - (2 - Kd Ts - Kp Ts^2 / 2) z + (1 - Kd Ts + Kp Ts^2 /
+    2)``. Each pole ``z`` maps to ``s = ln(z) / Ts``, damping ``-Re(s) / |s|``: 1 for a real
+    pole in (0, 1), small for a pole near -1 (an error that flips sign every tick), <= 0 when
+    unstable. The smaller of the two poles' is returned. The paper's 150, 0.1 give 0.59.
+
+    Examples
+    --------
+    >>> round(sampled_damping(150.0, 0.1), 2), round(sampled_damping(3000.0, 0.0316), 2)
+    (0.59, 0.05)
+    >>> sampled_damping(2500.0, 0.03)          # dead-beat: both poles at 0
+    1.0
+    >>> sampled_damping(150.0, 1.5) < 0        # Kd Ts > 2: unstable
+    True
+    """
+    kd = kp * td_s
+    tr = 2.0 - kd * ts_s - kp * ts_s * ts_s / 2.0
+    det = 1.0 - kd * ts_s + kp * ts_s * ts_s / 2.0
+    worst = 1.0
+    for z in np.roots([1.0, -tr, det]).astype(complex):
+        r = abs(z)
+        if r < 1e-12:
+            continue  # a pole at 0: dead-beat, damping 1
+        log_r, angle = math.log(r), abs(math.atan2(z.imag, z.real))
+        worst = min(worst, -log_r / math.hypot(log_r, angle) if (log_r or angle) else 0.0)
+    return worst
+
+
 def log_grid(low: float, high: float, n: int) -> tuple[float, ...]:
     """``n`` log-spaced values from ``low`` to ``high`` (both included), 4 significant digits.
 
@@ -601,7 +646,8 @@ def evaluate_gains(references: Sequence[SweepReference], subjects: Sequence[Subj
                    settings: SweepSettings, gains: Sequence[tuple[float, float]], *,
                    model_mass_errors: Sequence[float] = (0.0,), round: int = 0,
                    run: Runner | None = None,
-                   chunk_size: int = DEFAULT_TUNE_CHUNK_SIZE) -> list[Candidate]:
+                   chunk_size: int = DEFAULT_TUNE_CHUNK_SIZE,
+                   min_damping: float = DEFAULT_MIN_DAMPING) -> list[Candidate]:
     """Judge each gain pair on every subject and exercise; one :class:`Candidate` per pair.
 
     A case per exercise, gain pair, subject and model mass error (the controller's masses
@@ -646,7 +692,8 @@ def evaluate_gains(references: Sequence[SweepReference], subjects: Sequence[Subj
     per_gain: list[list[tuple[Subject, dict]]] = [[] for _ in gains]
     for c, (gi, subject) in zip(cases, meta, strict=True):
         per_gain[gi].append((subject, rows[c.case_id]))
-    return [_judge(kp, td, round, per_gain[gi], settings.path_tolerance_deg)
+    return [_judge(kp, td, round, per_gain[gi], settings.path_tolerance_deg,
+                   sampled_damping(kp, td, settings.ts_s), min_damping)
             for gi, (kp, td) in enumerate(gains)]
 
 
@@ -655,7 +702,7 @@ def _finite(value) -> bool:
 
 
 def _judge(kp: float, td: float, round: int, cases: list[tuple[Subject, dict]],
-           path_tolerance_deg: float) -> Candidate:
+           path_tolerance_deg: float, damping: float, min_damping: float) -> Candidate:
     # a candidate's cases: (subject, row); its figures and where they come from
     completed = saturated = failed = 0
     stopped: dict[str, int] = {}
@@ -699,7 +746,8 @@ def _judge(kp: float, td: float, round: int, cases: list[tuple[Subject, dict]],
     n = len(cases)
     every = completed == n and all_finite and worst is not None
     objective = worst.value if every else None
-    parts = []
+    underdamped = damping < min_damping
+    parts = [f"sampled damping {damping:.2f} below {min_damping:g}"] if underdamped else []
     if stopped:
         total = sum(stopped.values())
         parts.append(f"{total} of {n} case{'s' if n > 1 else ''} stopped ("
@@ -708,7 +756,7 @@ def _judge(kp: float, td: float, round: int, cases: list[tuple[Subject, dict]],
         parts.append(f"{saturated} of {n} case{'s' if n > 1 else ''} saturated a motor")
     if failed:
         parts.append(f"{failed} of {n} case{'s' if n > 1 else ''} failed to run")
-    if not parts and not every:
+    if not every and len(parts) == int(underdamped):  # no replay reason explains it
         parts.append("a score is not finite")
     feasible = not parts
     return Candidate(
@@ -718,7 +766,8 @@ def _judge(kp: float, td: float, round: int, cases: list[tuple[Subject, dict]],
         cases=n, completed=completed, saturated=saturated, failed=failed, stopped=stopped,
         by_exercise={e: (None if v is None or v == -math.inf else v)
                      for e, v in by_exercise.items()},
-        why_infeasible=None if feasible else "; ".join(parts))
+        why_infeasible=None if feasible else "; ".join(parts), damping=damping,
+        underdamped=underdamped)
 
 
 def check_search(kp_range, td_range, grid, rounds, zoom, model_mass_errors=(0.0,)) -> dict:
@@ -792,7 +841,8 @@ def tune_gains(references: Sequence[SweepReference], subjects: Iterable[Subject 
                rounds: int = DEFAULT_ROUNDS, zoom: int = DEFAULT_ZOOM,
                model_mass_errors: Sequence[float] = (0.0,),
                run: Runner | None = None, chunk_size: int = DEFAULT_TUNE_CHUNK_SIZE,
-               progress: Callable[[str], None] | None = None) -> TuneResult:
+               progress: Callable[[str], None] | None = None,
+               min_damping: float = DEFAULT_MIN_DAMPING) -> TuneResult:
     """Search ``Kp`` and ``Td`` for the lowest worst normalized ISE with no motor saturated.
 
     See the module's description for the feasibility rule, the objective, the supervision and
@@ -828,6 +878,9 @@ def tune_gains(references: Sequence[SweepReference], subjects: Iterable[Subject 
         At most this many cases per task (batch), default 1024.
     progress : callable, optional
         Called with one line of text per round.
+    min_damping : float
+        Gains whose :func:`sampled_damping` is below this are not feasible (default 0.5; 0
+        keeps only the stable ones, a negative value none of this check).
 
     Returns
     -------
@@ -852,6 +905,8 @@ def tune_gains(references: Sequence[SweepReference], subjects: Iterable[Subject 
     settings = SweepSettings() if settings is None else settings
     if not isinstance(settings, SweepSettings):
         raise TuneError(f"settings must be SweepSettings, got {type(settings).__name__}")
+    if not (math.isfinite(min_damping) and min_damping < 1.0):
+        raise TuneError(f"min_damping must be a number below 1, got {min_damping}")
     search = check_search(kp_range, td_range, grid, rounds, zoom, model_mass_errors)
     (kp_lo, kp_hi), (td_lo, td_hi) = search["kp_range"], search["td_range"]
     grid, rounds, zoom = search["grid"], search["rounds"], search["zoom"]
@@ -879,7 +934,8 @@ def tune_gains(references: Sequence[SweepReference], subjects: Iterable[Subject 
             f"exercises" + (f" x {len(errors)} model errors" if len(errors) > 1 else "")
             + f" = {n} cases")
         for c in evaluate_gains(usable, subjects, settings, new, model_mass_errors=errors,
-                                round=rnd, run=run, chunk_size=chunk_size):
+                                round=rnd, run=run, chunk_size=chunk_size,
+                                min_damping=min_damping):
             evaluated[_key(c.kp, c.td_s)] = c
 
     kps = log_grid(kp_lo, kp_hi, grid)
@@ -906,7 +962,8 @@ def tune_gains(references: Sequence[SweepReference], subjects: Iterable[Subject 
         exercises=tuple(r.name for r in usable), skipped=skipped, subjects=subjects,
         settings=settings,
         search={"kp_range": [kp_lo, kp_hi], "td_range": [td_lo, td_hi], "grid": int(grid),
-                "rounds": int(rounds), "zoom": int(zoom), "chunk_size": int(chunk_size)},
+                "rounds": int(rounds), "zoom": int(zoom), "chunk_size": int(chunk_size),
+                "min_damping": float(min_damping)},
         model_mass_errors=errors)
 
 

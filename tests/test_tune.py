@@ -113,7 +113,11 @@ def test_gains_past_the_analytic_saturation_bound_are_never_feasible(knee_tuned)
     assert res.best is not None and res.best.feasible and res.best.kp <= crit
     assert all(c.feasible == (c.why_infeasible is None) for c in res.candidates)
     # the search zoomed: later rounds' candidates sit around the coarse best
-    assert {c.round for c in res.candidates} == {0, 1, 2}
+    assert max(c.round for c in res.candidates) >= 1
+    # and no feasible candidate rings: its nominal sampled loop is damped at least 0.5
+    assert all(c.damping >= 0.5 for c in res.candidates if c.feasible)
+    assert all(not c.feasible and "underdamped" in c.reasons
+               for c in res.candidates if c.damping < 0.5)
 
 
 def test_best_and_paper_objectives_are_what_plain_replays_give(knee_tuned):
@@ -291,3 +295,27 @@ def test_cli_defaults_are_the_library_defaults():
     assert defaults["td_range"] == "{:g}:{:g}".format(*lib.DEFAULT_TD_RANGE)
     assert defaults["chunk_size"] == lib.DEFAULT_TUNE_CHUNK_SIZE
     assert "max_saturated_s" not in defaults and defaults["heights"] == "1.44,1.85"
+
+
+@pytest.mark.parametrize("kp, td", [(150.0, 0.1), (3000.0, 0.0316), (2500.0, 0.03),
+                                    (10.0, 1.0), (600.0, 0.05), (150.0, 1.5), (50.0, 0.012)])
+def test_sampled_damping_is_the_zoh_discretized_double_integrators(kp, td):
+    """Against the closed loop built independently: expm of the held-input double integrator."""
+    from scipy.linalg import expm
+
+    from gonioflow.replay.tune import sampled_damping
+
+    ts = 0.02
+    aug = np.zeros((3, 3))
+    aug[0, 1] = aug[1, 2] = 1.0                 # e' = v, v' = u, u held over the period
+    phi = expm(aug * ts)
+    a, b = phi[:2, :2], phi[:2, 2:]
+    closed = a - b @ np.array([[kp, kp * td]])
+    zetas = []
+    for z in np.linalg.eigvals(closed).astype(complex):
+        if abs(z) < 1e-6:                       # dead-beat (a double root at 0: ~1e-8 here)
+            zetas.append(1.0)
+            continue
+        s = np.log(z) / ts
+        zetas.append(-s.real / abs(s))
+    assert sampled_damping(kp, td, ts) == pytest.approx(min(min(zetas), 1.0), abs=1e-6)

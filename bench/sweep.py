@@ -5,8 +5,10 @@ The full design range of issue 7 is heights 1.44-1.85 m every 0.01 m (42) x body
 builds the six references (``--on-rom-violation scale`` so that exercises 4 and 5, which leave
 the range of motion, are replayed too), plans the full sweep's tasks exactly as
 ``gonioflow sweep`` does (the default chunk size), and runs a sample of them spread over the
-exercises and height bands: once serially (1 worker, the baseline, in this process) and once
-in a pool of 2 processes. It prints cases per second for each, the speedup, and the full
+exercises and height bands (every task of two exercises by default: the three height bands of
+each, whose costs differ by the plants' step counts), costliest first as ``gonioflow sweep``
+hands them out: once serially (1 worker, the baseline, in this process) and once in a pool of
+2 processes. It prints cases per second for each, the speedup, and the full
 range's projected time at the 2-worker rate. ``--full`` runs the whole range with 2 workers
 instead of projecting.
 
@@ -17,7 +19,7 @@ link) most cases of a default sweep stop early at the ankle, which is faster tha
 Targets (issue 7): the full design range in under 10 minutes on this 2-core machine, and a
 speedup of at least 1.8 with 2 workers.
 
-Run: ``python bench/sweep.py [--tasks N] [--full]``.
+Run: ``python bench/sweep.py [--exercises N] [--full]``.
 """
 
 from __future__ import annotations
@@ -41,12 +43,13 @@ def plan(folder: Path):
 
 
 def timed(tasks, executor: str, workers: int | None) -> tuple[float, int]:
-    """Seconds to run the tasks and the number of cases they hold."""
+    """Seconds to run the tasks (costliest first, as gonioflow sweep) and their cases."""
     from gonioflow.replay.executors import run_tasks
-    from gonioflow.replay.sweep import run_task
+    from gonioflow.replay.sweep import balanced_order, run_task
 
+    ordered = [tasks[i] for i in balanced_order(tasks)]
     start = time.perf_counter()
-    n = sum(len(rows) for _, rows in run_tasks(run_task, tasks, executor=executor,
+    n = sum(len(rows) for _, rows in run_tasks(run_task, ordered, executor=executor,
                                                workers=workers))
     return time.perf_counter() - start, n
 
@@ -54,7 +57,8 @@ def timed(tasks, executor: str, workers: int | None) -> tuple[float, int]:
 def main() -> None:
     """Time the sample serially and with 2 workers; print rates, speedup and projection."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--tasks", type=int, default=4, help="sample size in tasks (even)")
+    ap.add_argument("--exercises", type=int, default=2,
+                    help="sample: every task (height band) of this many exercises")
     ap.add_argument("--full", action="store_true", help="run the whole range (2 workers)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
@@ -69,8 +73,9 @@ def main() -> None:
                   f"({n / seconds:.1f} cases/s); target < 600 s: "
                   f"{'met' if seconds < 600 else 'NOT met'}")
             return
-        step = max(1, len(tasks) // args.tasks)
-        sample = tasks[::step][:args.tasks]
+        names = list(dict.fromkeys(t.cases[0].exercise for t in tasks))
+        chosen = names[::max(1, len(names) // args.exercises)][:args.exercises]
+        sample = [t for t in tasks if t.cases[0].exercise in chosen]
         s1, n = timed(sample, "serial", None)
         s2, _ = timed(sample, "process", 2)
         r1, r2 = n / s1, n / s2

@@ -323,7 +323,7 @@ def run_sweep(output: Path, refs: list[SweepReference], cases: list[SweepCase],
     ``DIR/references/`` once the store has accepted the sweep.
     """
     from gonioflow.replay.executors import ExecutorError, run_tasks
-    from gonioflow.replay.sweep import plan_tasks, run_task
+    from gonioflow.replay.sweep import balanced_order, plan_tasks, run_task
     from gonioflow.sweep_store import SweepStore
 
     tasks = plan_tasks(cases, {r.name: r for r in refs}, settings,
@@ -333,7 +333,7 @@ def run_sweep(output: Path, refs: list[SweepReference], cases: list[SweepCase],
     try:
         if built is not None:
             _copy_references(built, output / REFERENCES_DIR)
-        pending = [i for i in range(len(tasks)) if i not in store.done]
+        pending = [i for i in balanced_order(tasks) if i not in store.done]
         done_cases = sum(len(tasks[i].cases) for i in store.done)
         if not pending and (output / SUMMARY_JSON).exists() and (output / REPORT_HTML).exists():
             click.echo(f"the sweep in {output} is finished already: nothing to do")
@@ -392,11 +392,12 @@ def write_outputs(output: Path, rows: list[dict], definition: dict,
 
     from gonioflow import __version__
     from gonioflow.atomic import atomic_path, write_bytes_atomic, write_text_atomic
+    from gonioflow.replay.sweep import TABLE_COLUMNS
     from gonioflow.replay.sweep_report import report_html, sweep_pngs
     from gonioflow.replay.sweep_summary import summarize_sweep
 
     table = pd.DataFrame(rows)
-    table = table[[c for c in sweep_columns() if c in table.columns]]
+    table = table[list(TABLE_COLUMNS)]
     write_text_atomic(output / TABLE_CSV, table.to_csv(index=False))
     try:
         import pyarrow  # noqa: F401
@@ -420,17 +421,6 @@ def write_outputs(output: Path, rows: list[dict], definition: dict,
     if not summary["safe"]:
         sys.exit(1)
     return summary
-
-
-def sweep_columns() -> list[str]:
-    """The table's columns, in order (see docs/sweep.md)."""
-    from gonioflow.replay.supervisor import JOINTS
-    from gonioflow.replay.sweep import JOINT_KEYS
-
-    return (["case_id", "exercise", "height_m", "mass_kg", "sex", "kp", "td_s",
-             "model_mass_error", "in_design_range", "status", "stop_reason", "stop_joint",
-             "stop_time_s", "failure", "ticks", "reference_ticks", "duration_s", "substeps"]
-            + [f"{j}_{k}" for j in JOINTS for k in JOINT_KEYS] + ["saturated_ticks_any_motor"])
 
 
 def _write_traces(folder: Path, rows: list[dict]) -> None:

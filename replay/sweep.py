@@ -73,14 +73,16 @@ JOINT_KEYS = ("normalized_ise_deg2", "ise_deg2_s", "iae_deg_s", "rms_error_deg",
               "max_abs_error_deg", "lag_s", "torque_max_nm", "torque_min_nm",
               "torque_limit_nm", "torque_peak_pct_of_limit", "saturated_ticks",
               "angle_min_deg", "angle_max_deg", "rom_headroom_min_deg", "rom_headroom_max_deg")
-AXIS_COLUMNS = ("exercise", "height_m", "mass_kg", "sex", "kp", "td_s", "model_mass_error")
+AXIS_COLUMNS = ("exercise", "height_m", "mass_kg", "sex", "kp_per_s2", "td_s",
+                "model_mass_error")
 #: The columns of the sweep table, in order (``docs/sweep.md`` says what each holds).
 TABLE_COLUMNS = ("case_id", *AXIS_COLUMNS, "in_design_range", "status", "stop_reason",
                  "stop_joint", "stop_time_s", "failure", "ticks", "reference_ticks",
                  "duration_s", "substeps",
                  *(f"{j}_{k}" for j in JOINTS for k in JOINT_KEYS), "saturated_ticks_any_motor")
-#: Bumped whenever a column's meaning changes (2: torque % is the law's unclipped demand).
-TABLE_SCHEMA_VERSION = 2
+#: Bumped whenever a column's meaning changes (2: torque % is the law's unclipped demand;
+#: 3: kp_per_s2).
+TABLE_SCHEMA_VERSION = 3
 #: The most cases a sweep may have (the axes' product), a guard against a mistyped step.
 MAX_CASES = 1_000_000
 
@@ -372,6 +374,38 @@ def plan_tasks(cases, references: dict, settings: SweepSettings, *,
     return tasks
 
 
+def balanced_order(tasks: list[SweepTask]) -> list[int]:
+    """Task indices, the costliest first, so that workers finish together (no result changes).
+
+    A task's cost is about its reference's ticks times the Runge-Kutta steps per period of its
+    stiffest plant (its shortest subject's: the foot link sets the friction rate). Handing the
+    long tasks out first keeps a pool from waiting on one long task at the end.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(11) * 0.02
+    >>> ref = SweepReference("x", t, np.zeros((11, 3)), np.zeros((11, 3)), np.zeros((11, 3)))
+    >>> cases = build_cases(SweepAxes(heights_m=(1.44, 1.85), masses_kg=(70.0,)), ["x"])
+    >>> balanced_order(plan_tasks(cases, {"x": ref}, SweepSettings(), chunk_size=1))
+    [0, 1]
+    """
+    def cost(task: SweepTask) -> float:
+        if task.reference.refused is not None or not task.cases:
+            return 0.0
+        short = min(task.cases, key=lambda c: (c.height_m, c.mass_kg))
+        try:
+            plant, _ = case_models(short, task.settings)
+        except SimInputError:
+            return 0.0
+        from gonioflow.sim.integrate import substeps_for
+
+        return float(task.reference.time_s.size * substeps_for(plant, task.settings.ts_s))
+
+    costs = [cost(t) for t in tasks]
+    return sorted(range(len(tasks)), key=lambda i: (-costs[i], i))
+
+
 def case_models(case: SweepCase, settings: SweepSettings
                 ) -> tuple[NukawaModel, ComputedTorqueController]:
     """The plant and the controller of a case (warnings about the design range silenced).
@@ -468,7 +502,7 @@ def case_row(case: SweepCase, result, *, position_limits_rad=None,
     """
     row: dict = {"case_id": case.case_id, "exercise": case.exercise,
                  "height_m": case.height_m, "mass_kg": case.mass_kg, "sex": case.sex,
-                 "kp": case.kp, "td_s": case.td_s, "model_mass_error": case.model_mass_error,
+                 "kp_per_s2": case.kp, "td_s": case.td_s, "model_mass_error": case.model_mass_error,
                  "in_design_range": case.in_design_range}
     nan = float("nan")
     no_scores = {f"{j}_{k}": nan for j in JOINTS for k in JOINT_KEYS}

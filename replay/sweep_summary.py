@@ -90,14 +90,14 @@ STOP_REASONS = ("rom", "tracking", "saturation")
 SCOPES = ("all", "design_range", "beyond_design_range")
 #: The summary's names for the table's case columns (units in the names).
 CASE_KEYS = {"case_id": "case_id", "height_m": "height_m", "mass_kg": "mass_kg", "sex": "sex",
-             "kp": "kp_per_s2", "td_s": "td_s", "model_mass_error": "model_mass_error"}
+             "kp_per_s2": "kp_per_s2", "td_s": "td_s", "model_mass_error": "model_mass_error"}
 #: The worst-case criteria: the summary key, the per-joint column suffix and tie-breakers.
 CRITERIA = {
     "worst_torque_peak": ("torque_peak_pct_of_limit", ("saturated_ticks",)),
     "worst_normalized_ise": ("normalized_ise_deg2", ()),
 }
 _SUMMARY_COLUMNS = (
-    "case_id", "exercise", "height_m", "mass_kg", "sex", "kp", "td_s", "model_mass_error",
+    "case_id", "exercise", "height_m", "mass_kg", "sex", "kp_per_s2", "td_s", "model_mass_error",
     "in_design_range", "status", "stop_reason", "stop_joint", "failure",
     "saturated_ticks_any_motor",
     *(f"{j}_{s}" for j in JOINTS for s in ("torque_peak_pct_of_limit", "normalized_ise_deg2",
@@ -257,7 +257,8 @@ def _span(lo, hi, unit: str) -> str:
 
 
 def _varying(table: pd.DataFrame) -> list[str]:
-    return [c for c in ("sex", "kp", "td_s", "model_mass_error") if table[c].dropna().nunique() > 1]
+    return [c for c in ("sex", "kp_per_s2", "td_s", "model_mass_error")
+            if table[c].dropna().nunique() > 1]
 
 
 def _ranges_text(rows: pd.DataFrame) -> str:
@@ -267,7 +268,7 @@ def _ranges_text(rows: pd.DataFrame) -> str:
     sexes = sorted({str(s) for s in rows["sex"].dropna()})
     if sexes:
         parts.append("sex " + ", ".join(sexes))
-    for col, label, unit in (("kp", "kp", "1/s^2"), ("td_s", "td", "s"),
+    for col, label, unit in (("kp_per_s2", "kp", "1/s^2"), ("td_s", "td", "s"),
                              ("model_mass_error", "model mass error", "")):
         v = _values(rows, col)
         v = v[np.isfinite(v)]
@@ -277,7 +278,7 @@ def _ranges_text(rows: pd.DataFrame) -> str:
     return "; ".join(parts)
 
 
-_CASE_LABELS = {"sex": ("sex", "{}"), "kp": ("kp_per_s2", "kp {:.4g} 1/s^2"),
+_CASE_LABELS = {"sex": ("sex", "{}"), "kp_per_s2": ("kp_per_s2", "kp {:.4g} 1/s^2"),
                 "td_s": ("td_s", "td {:.4g} s"),
                 "model_mass_error": ("model_mass_error", "model mass error {:+.0%}")}
 
@@ -591,7 +592,7 @@ def _demo_row(case_id: int, exercise: str, h: float, m: float, cs) -> dict:
     stopped = exercise == "straight_leg_raise" and (h, m) == (1.44, 100.0)
     ticks = 0 if failed else 101 if stopped else 501
     row = {"case_id": case_id, "exercise": exercise, "height_m": h, "mass_kg": m,
-           "sex": "average", "kp": 150.0, "td_s": 0.1, "model_mass_error": 0.0,
+           "sex": "average", "kp_per_s2": 150.0, "td_s": 0.1, "model_mass_error": 0.0,
            "in_design_range": 1.44 <= h <= 1.85 and m <= 85.0,
            "status": "failed" if failed else "stopped" if stopped else "completed",
            "stop_reason": "tracking" if stopped else None,

@@ -364,7 +364,7 @@ class Candidate:
         """
         w, p = self.worst, self.peak_torque
         return {
-            "kp": self.kp, "td_s": self.td_s, "kd_per_s": self.kd_per_s, "round": self.round,
+            "kp_per_s2": self.kp, "td_s": self.td_s, "kd_per_s": self.kd_per_s, "round": self.round,
             "is_paper": self.is_paper, "feasible": self.feasible,
             "objective_deg2": self.objective_deg2,
             "worst_exercise": None if w is None else w.exercise,

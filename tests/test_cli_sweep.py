@@ -117,7 +117,7 @@ def test_worst_cases_agree_with_replaying_them_alone(refs, tmp_path, capsys):
             w = motor[key]
             row = table.loc[w["case_id"]]
             case = SweepCase(int(w["case_id"]), "bend", row["height_m"], row["mass_kg"],
-                             row["sex"], row["kp"], row["td_s"], row["model_mass_error"])
+                             row["sex"], row["kp_per_s2"], row["td_s"], row["model_mass_error"])
             plant, ctrl = case_models(case, settings)
             res = replay(ref.time_s, ref.q_d, ref.dq_d, ref.ddq_d, plant=SimPlant(plant),
                          controller=ctrl, supervisor=Supervisor(ref.limits))

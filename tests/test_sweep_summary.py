@@ -29,7 +29,7 @@ def case(case_id, exercise, h, m, *, pct=(10.0, 10.0, 10.0), ise=(1.0, 1.0, 1.0)
          in_range=None):
     """One row; a motor saturates (5 ticks) iff its peak torque % is above 100."""
     row = {"case_id": case_id, "exercise": exercise, "height_m": h, "mass_kg": m, "sex": sex,
-           "kp": kp, "td_s": td, "model_mass_error": mismatch,
+           "kp_per_s2": kp, "td_s": td, "model_mass_error": mismatch,
            "in_design_range": (1.44 <= h <= 1.85 and m <= 85) if in_range is None else in_range,
            "status": status, "stop_reason": stop_reason, "stop_joint": stop_joint,
            "stop_time_s": 1.0 if status == "stopped" else math.nan, "failure": failure,

@@ -32,9 +32,10 @@ import math
 import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import pandas as pd
+if TYPE_CHECKING:
+    import pandas as pd
 
 JOINTS: tuple[str, str, str] = ("hip", "knee", "ankle")
 
@@ -226,6 +227,16 @@ def scores_problem(scores: object) -> tuple[str, str] | None:
     return None
 
 
+def _isna(value) -> bool:
+    """None or NaN (pandas is imported only where a frame is built: the CLI starts fast)."""
+    if value is None:
+        return True
+    try:
+        return bool(value != value)  # NaN is not itself
+    except TypeError:  # pandas.NA: its comparisons are NA, whose truth is undefined
+        return True
+
+
 def _status(item: ReplayedExercise) -> str:
     s = item.scores
     if s is None:
@@ -329,6 +340,8 @@ def table6_frame(exercises: Iterable[ReplayedExercise | tuple]) -> pd.DataFrame:
                "friction_compensation", "backrest_deg", "paper_backrest_deg"] + [
         column_name(key, joint, paper=paper) for key, _, _ in QUANTITIES for joint in JOINTS
         for paper in (False, True)]
+    import pandas as pd
+
     frame = pd.DataFrame(rows, columns=columns)
     frame["exercise"] = frame["exercise"].astype("Int64")
     frame["completed"] = frame["completed"].astype(bool)
@@ -338,7 +351,7 @@ def table6_frame(exercises: Iterable[ReplayedExercise | tuple]) -> pd.DataFrame:
 
 def _fmt(value: float) -> str:
     """A figure as Table 6 prints them (one decimal), small ones to two significant digits."""
-    if value is None or pd.isna(value):
+    if value is None or _isna(value):
         return "-"
     value = float(value)
     if value == 0 or abs(value) >= 1:
@@ -349,7 +362,7 @@ def _fmt(value: float) -> str:
 
 def _triple(frame: pd.DataFrame, i: int, key: str, *, paper: bool) -> str | None:
     values = [frame.iloc[i][column_name(key, joint, paper=paper)] for joint in JOINTS]
-    if all(pd.isna(v) for v in values):
+    if all(_isna(v) for v in values):
         return None
     return ", ".join(_fmt(v) for v in values)
 
@@ -364,9 +377,9 @@ def _cells(frame: pd.DataFrame) -> tuple[list[str], list[list[tuple[str, str | N
         r = frame.iloc[i]
         number = r["exercise"]
         cells: list[tuple[str, str | None]] = [
-            ("-" if pd.isna(number) else str(int(number)), None), (str(r["label"]), None),
+            ("-" if _isna(number) else str(int(number)), None), (str(r["label"]), None),
             (f"{r['backrest_deg']:g}",
-             None if pd.isna(r["paper_backrest_deg"]) else f"{r['paper_backrest_deg']:g}")]
+             None if _isna(r["paper_backrest_deg"]) else f"{r['paper_backrest_deg']:g}")]
         for key, _, _ in QUANTITIES:
             cells.append((_triple(frame, i, key, paper=False) or "-",
                           _triple(frame, i, key, paper=True)))

@@ -214,3 +214,17 @@ def test_bad_output_extension_is_refused(tmp_path, capsys):
     code, _, err = run(["ingest", str(path), "-o", str(tmp_path / "out.xlsx")], capsys)
     assert code == 2 and "must end in .csv or .parquet" in err
     assert not (tmp_path / "out.xlsx").exists()
+
+
+def test_help_starts_without_pandas_or_matplotlib():
+    """`gonioflow --help` (every command's short help) imports neither heavy library."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom gonioflow.cli import main\ntry:\n    main(['--help'])\n"
+            "except SystemExit:\n    pass\nprint(sorted(m for m in ('pandas', 'matplotlib') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert "Commands:" in out and "sweep" in out and "tune" in out
+    assert out.strip().splitlines()[-1] == "[]"

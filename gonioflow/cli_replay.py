@@ -37,6 +37,9 @@ ROBOT_TS_S = 0.02
               help="Plant for this subject (Tables 2, 3), with --subject-mass-kg; default the "
                    "paper's Table 1 (1.85 m, 83 kg).")
 @click.option("--subject-mass-kg", type=float, help="The subject's body mass, kg.")
+@click.option("--foot-link-m", type=float, default=None,
+              help="The subject plant's foot link length, m [default: Table 3's 4.25 % of "
+                   "height; Table 1's robot has 0.3278]; in process only.")
 @click.option("--sex", type=click.Choice(["male", "female", "average"]), default=None,
               help="Segment tables' column (default average); needs the subject's height.")
 @click.option("--model-mass-error", type=float, default=0.0, show_default=True,
@@ -63,7 +66,8 @@ ROBOT_TS_S = 0.02
               help="Pace the ticks to the wall clock at Ts; record lateness, jitter and "
                    "deadline misses, and apply the safe action on a miss (docs/replay.md).")
 def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
-           subject_mass_kg: float | None, sex: str | None, model_mass_error: float,
+           subject_mass_kg: float | None, foot_link_m: float | None, sex: str | None,
+           model_mass_error: float,
            kp: float, td_s: float, friction_compensation: bool, path_tolerance_deg: float,
            rom_margin_deg: float, max_saturated_s: float, plant_url: str | None,
            timeout_s: float, realtime: bool) -> None:
@@ -109,6 +113,14 @@ def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
     if sex is not None and subject_height_m is None:
         raise InputError("--sex", "applies to a subject: give --subject-height-m and "
                          "--subject-mass-kg too")
+    if foot_link_m is not None:
+        _finite("--foot-link-m", foot_link_m, low=0.0)
+        if subject_height_m is None:
+            raise InputError("--foot-link-m", "applies to a subject: give --subject-height-m "
+                             "and --subject-mass-kg too (Table 1's foot is 0.3278 m)")
+        if plant_url is not None:
+            raise InputError("--foot-link-m", "is for the in-process plant: the plant "
+                             "server builds its subject from height, mass and sex only")
     if reference_csv.suffix.lower() != ".csv":
         raise InputError(src, "the reference must be a Reference CSV (REF.csv, as written by "
                          "gonioflow reference)")
@@ -127,7 +139,8 @@ def replay(reference_csv: Path, out_dir: Path, subject_height_m: float | None,
             else:
                 plant_model = NukawaModel.from_subject(height_m=subject_height_m,
                                                        mass_kg=subject_mass_kg,
-                                                       sex=sex or "average")
+                                                       sex=sex or "average",
+                                                       foot_link_m=foot_link_m)
         except SimInputError as exc:
             raise InputError("--subject-height-m", str(exc)) from None
     ctrl_model = (plant_model if model_mass_error == 0.0

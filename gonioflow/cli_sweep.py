@@ -52,6 +52,11 @@ def axis_options(func):
                           "height; Table 1's robot has 0.3278]."),
         click.option("--friction-compensation", is_flag=True,
                      help="Add kfr * qd to the control law (the paper's law has none)."),
+        click.option("--fivebar", "fivebar_geometry", is_flag=False, flag_value="default",
+                     default=None, metavar="[G.toml]",
+                     help="Check first that the five-bar knee device (the shipped geometry, "
+                          "or G.toml) can follow each exercise with each subject's leg; a "
+                          "case it cannot is recorded as failed."),
         click.option("--path-tolerance-deg", type=float, default=10.0, show_default=True,
                      help="Stop a case whose tracking error passes this."),
         click.option("--rom-margin-deg", type=float, default=5.0, show_default=True,
@@ -93,7 +98,8 @@ def axis_options(func):
 @click.option("--resume", is_flag=True, help="Continue the interrupted sweep in the folder.")
 @click.option("--traces", is_flag=True, help="Also write each case's trace.csv (traces/).")
 def sweep(references: tuple[Path, ...], output: Path, heights: str, masses: str, sexes: str,
-          foot_link_m: float | None, friction_compensation: bool, path_tolerance_deg: float,
+          foot_link_m: float | None, friction_compensation: bool,
+          fivebar_geometry: str | None, path_tolerance_deg: float,
           rom_margin_deg: float, max_saturated_s: float, on_rom_violation: str,
           executor: str | None, workers: int | None, scheduler: str | None, dask_local: int | None,
           chunk_size: int, kp: str, td_s: str, model_mass_error: str, resume: bool,
@@ -128,7 +134,7 @@ def sweep(references: tuple[Path, ...], output: Path, heights: str, masses: str,
     except SweepError as exc:
         raise InputError("the sweep's axes", str(exc)) from None
     settings = settings_from_options(friction_compensation, path_tolerance_deg, rom_margin_deg,
-                                     max_saturated_s, foot_link_m)
+                                     max_saturated_s, foot_link_m, fivebar_geometry)
     if output.exists() and not output.is_dir():
         raise InputError(str(output), "exists and is not a folder")
     if not resume and (output / "sweep.json").exists():  # refused before anything is built
@@ -217,10 +223,16 @@ def execution_from_options(executor: str | None, workers: int | None, scheduler:
 
 def settings_from_options(friction_compensation: bool, path_tolerance_deg: float,
                           rom_margin_deg: float, max_saturated_s: float,
-                          foot_link_m: float | None) -> SweepSettings:
+                          foot_link_m: float | None,
+                          fivebar_geometry: str | None = None) -> SweepSettings:
     """The sweep's settings from the command's options, or a one-line refusal."""
     from gonioflow.replay.sweep import SweepError, SweepSettings
 
+    fivebar = None
+    if fivebar_geometry is not None:
+        from gonioflow.cli_fivebar import load_geometry
+
+        fivebar = load_geometry(None if fivebar_geometry == "default" else Path(fivebar_geometry))
     for name, value, low, strict in (("--path-tolerance-deg", path_tolerance_deg, 0.0, True),
                                      ("--rom-margin-deg", rom_margin_deg, 0.0, False),
                                      ("--max-saturated-s", max_saturated_s, 0.0, False)):
@@ -231,7 +243,7 @@ def settings_from_options(friction_compensation: bool, path_tolerance_deg: float
         return SweepSettings(friction_compensation=friction_compensation,
                              path_tolerance_deg=path_tolerance_deg,
                              rom_margin_deg=rom_margin_deg, max_saturated_s=max_saturated_s,
-                             foot_link_m=foot_link_m)
+                             foot_link_m=foot_link_m, fivebar=fivebar)
     except SweepError as exc:
         raise InputError("the sweep's settings", str(exc)) from None
 
@@ -240,7 +252,6 @@ def load_references(paths: Sequence[Path], folder: Path, on_rom_violation: str
                     ) -> tuple[list[SweepReference], list[dict]]:
     """The exercises' references and sources: the files given, or the session's in ``folder``."""
     from gonioflow.cli_replay import read_reference_input
-    from gonioflow.replay.sweep import SweepReference
 
     refs, sources = [], []
     if not paths:
@@ -254,10 +265,19 @@ def load_references(paths: Sequence[Path], folder: Path, on_rom_violation: str
         if name in {r.name for r in refs}:
             raise InputError(str(path), f"a second exercise named {name!r} (names come from "
                              "the file names)")
-        refs.append(SweepReference(name, ref.time_s, ref.q_d, ref.dq_d, ref.ddq_d,
-                                   tuple(ref.limits)))
+        refs.append(_sweep_reference(name, ref))
         sources.append(_source(name, ref))
     return refs, sources
+
+
+def _sweep_reference(name: str, ref) -> SweepReference:
+    """A read Reference CSV as the sweep replays it (arrays, limits, backrest)."""
+    from gonioflow.replay.sweep import SweepReference
+
+    back = ref.sidecar.get("backrest_deg")
+    back = float(back) if isinstance(back, int | float) and not isinstance(back, bool) else None
+    return SweepReference(name, ref.time_s, ref.q_d, ref.dq_d, ref.ddq_d, tuple(ref.limits),
+                          backrest_deg=back)
 
 
 def _source(name: str, ref) -> dict:
@@ -308,8 +328,7 @@ def session_references(folder: Path, on_rom_violation: str
                                 "rom_policy": on_rom_violation})
                 continue
         ref = read_reference_input(ref_csv)
-        refs.append(SweepReference(name, ref.time_s, ref.q_d, ref.dq_d, ref.ddq_d,
-                                   tuple(ref.limits)))
+        refs.append(_sweep_reference(name, ref))
         sources.append(_source(name, ref) | {"rom_policy": on_rom_violation})
     return refs, sources
 

@@ -55,7 +55,8 @@ DEFAULT_MASSES = "50,85"
               help="Refuse gains whose nominal sampled error dynamics are damped less than "
                    "this (the paper's 150, 0.1: 0.59; 0 keeps every stable pair).")
 def tune(references: tuple[Path, ...], output: Path, heights: str, masses: str, sexes: str,
-         foot_link_m: float | None, friction_compensation: bool, path_tolerance_deg: float,
+         foot_link_m: float | None, friction_compensation: bool,
+         fivebar_geometry: str | None, path_tolerance_deg: float,
          rom_margin_deg: float, on_rom_violation: str, executor: str | None,
          workers: int | None, scheduler: str | None, dask_local: int | None, chunk_size: int,
          model_mass_error: str, kp_range: str, td_range: str, grid: int, rounds: int,
@@ -87,7 +88,7 @@ def tune(references: tuple[Path, ...], output: Path, heights: str, masses: str, 
 
     execution = execution_from_options(executor, workers, scheduler, dask_local, chunk_size)
     settings = settings_from_options(friction_compensation, path_tolerance_deg, rom_margin_deg,
-                                     0.2, foot_link_m)
+                                     0.2, foot_link_m, fivebar_geometry)
     try:
         sex_list = tuple(s.strip() for s in sexes.split(",") if s.strip())
         subjects = subject_grid(parse_axis(heights, name="--heights"),

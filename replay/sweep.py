@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -62,6 +63,9 @@ from gonioflow.sim.model import (
     TABLE1_TORQUE_LIMITS_NM,
     NukawaModel,
 )
+
+if TYPE_CHECKING:
+    from gonioflow.trajectories.fivebar import Geometry
 
 DEFAULT_HEIGHTS = "1.44:1.85:0.01"
 DEFAULT_MASSES = "50:100:2"
@@ -227,6 +231,8 @@ class SweepReference:
     refused : str, optional
         Why there is no reference (its cases fail with this reason); the arrays are then
         ignored.
+    backrest_deg : float, optional
+        The session's backrest (the sidecar's), for the five-bar check.
 
     Examples
     --------
@@ -241,6 +247,7 @@ class SweepReference:
     ddq_rad_s2: np.ndarray
     position_limits_rad: tuple | None = None
     refused: str | None = None
+    backrest_deg: float | None = None
 
     @classmethod
     def refusal(cls, name: str, reason: str) -> SweepReference:
@@ -254,7 +261,10 @@ class SweepSettings:
     """What every case shares: the supervisor, friction compensation, motor limits, the foot.
 
     ``foot_link_m`` replaces Table 3's foot (4.25 % of height) by a fixed foot link length in
-    every subject's plant (:meth:`~gonioflow.sim.model.NukawaModel.from_subject`).
+    every subject's plant (:meth:`~gonioflow.sim.model.NukawaModel.from_subject`). With a
+    five-bar ``fivebar`` geometry, each case first checks that the knee device can follow
+    the exercise with the subject's thigh and shank (:func:`fivebar_refusal`); a case it
+    cannot is a failed case with the device's reason.
 
     Examples
     --------
@@ -270,6 +280,7 @@ class SweepSettings:
     ts_s: float = 0.02
     rom_check: bool = True
     foot_link_m: float | None = None
+    fivebar: Geometry | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -289,6 +300,47 @@ class SweepSettings:
     def to_dict(self) -> dict:
         """The settings, JSON-ready."""
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+
+def fivebar_refusal(reference: SweepReference, plant: NukawaModel,
+                    geometry: Geometry) -> str | None:
+    """Why the five-bar knee device cannot follow the exercise with this subject, or None.
+
+    The heel path of the reference's hip and knee (robot joints to rho angles through the
+    posture mapping and the reference's backrest) with the subject's thigh and shank
+    (``plant.lengths_m[:2]``), through :func:`gonioflow.trajectories.fivebar.solve_trajectory`
+    with its default margins.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gonioflow.trajectories.fivebar import Geometry, TABLE_II_LENGTHS_M
+    >>> geo = Geometry(*TABLE_II_LENGTHS_M, l5_m=1.125, x_m=0.45, mode_chain1=1, mode_chain2=-1)
+    >>> t = np.arange(5) * 0.02
+    >>> q = np.tile(np.radians([20.0, -30.0, 90.0]), (5, 1))
+    >>> ref = SweepReference("raise", t, q, 0 * q, 0 * q, backrest_deg=180.0)
+    >>> fivebar_refusal(ref, NukawaModel.from_subject(height_m=1.7, mass_kg=70.0), geo) is None
+    True
+    """
+    from gonioflow.trajectories import fivebar as fb
+    from gonioflow.trajectories.posture import robot_to_anatomical_deg
+
+    if reference.backrest_deg is None:
+        return "five-bar: the reference gives no backrest_deg"
+    back = float(reference.backrest_deg)
+    q = np.degrees(reference.q_rad)
+    hip, knee, _ = robot_to_anatomical_deg(q[:, 0], q[:, 1], q[:, 2], backrest_deg=back)
+    rho1, rho2 = fb.rho_from_anatomical(hip, knee, backrest_deg=back)
+    drho1, drho2 = -reference.dq_rad_s[:, 0], -reference.dq_rad_s[:, 1]
+    g = geometry.with_subject(thigh_m=plant.lengths_m[0], leg_m=plant.lengths_m[1])
+    xe, ye = fb.heel_position(rho1, rho2, g)
+    vx, vy = fb.heel_velocity(rho1, rho2, drho1, drho2, g)
+    try:
+        fb.solve_trajectory(reference.time_s, xe, ye, vx, vy, g)
+    except fb.FiveBarError as exc:
+        at = "" if exc.time_s is None else f" (t = {exc.time_s:.3f} s)"
+        return f"five-bar: {exc}{at}"
+    return None
 
 
 @dataclass(frozen=True, eq=False)
@@ -449,6 +501,7 @@ def run_task(task: SweepTask) -> list[dict]:
         return [case_row(c, None, failure=ref.refused) for c in task.cases]
     ticks = int(ref.time_s.size)
     rows: dict[int, dict] = {}
+    device: dict[tuple, str | None] = {}  # five-bar refusal per (thigh, shank)
     runnable, plants, ctrls = [], [], []
     for c in task.cases:
         try:
@@ -457,6 +510,14 @@ def run_task(task: SweepTask) -> list[dict]:
             rows[c.case_id] = case_row(c, None, failure=f"model: {exc}",
                                        reference_ticks=ticks)
             continue
+        if task.settings.fivebar is not None:
+            legs = plant.lengths_m[:2]
+            if legs not in device:
+                device[legs] = fivebar_refusal(ref, plant, task.settings.fivebar)
+            if device[legs] is not None:
+                rows[c.case_id] = case_row(c, None, failure=device[legs],
+                                           reference_ticks=ticks)
+                continue
         runnable.append(c)
         plants.append(plant)
         ctrls.append(ctrl)

@@ -133,15 +133,25 @@ def test_worst_cases_agree_with_replaying_them_alone(refs, tmp_path, capsys):
 
 def test_bundled_session_sweep_records_refusals_and_is_not_safe(tmp_path, capsys):
     code, out = _sweep(["-o", tmp_path / "s", "--heights", "1.7", "--masses", "70",
-                        "--executor", "serial"], capsys)
+                        "--executor", "serial", "--fivebar"], capsys)
     assert code == 1                                   # NOT safe: outputs written, exit 1
     assert out.out.strip().splitlines()[-1].startswith("NOT safe")
-    table = pd.read_csv(tmp_path / "s" / "sweep.csv")
+    table = pd.read_csv(tmp_path / "s" / "sweep.csv").set_index("exercise")
     assert len(table) == 6
     failed = table[table["status"] == "failed"]
-    assert sorted(failed["exercise"]) == ["resisted_hamstring_flexion",
-                                          "resisted_quadriceps_extension"]
-    assert failed["failure"].str.startswith("reference refused: ").all()
+    assert sorted(failed.index) == ["resisted_hamstring_flexion",
+                                    "resisted_quadriceps_extension", "unilateral_leg_press"]
+    assert failed["failure"].iloc[1:].str.startswith("reference refused: ").all()
+    press = failed.loc["unilateral_leg_press", "failure"]
+    assert press.startswith("five-bar: ")
+    # the same refusal as gonioflow fivebar gives for this subject's leg, from the file
+    ref = tmp_path / "s" / "references" / "02_unilateral_leg_press_ref.csv"
+    with pytest.raises(SystemExit) as exc:
+        main(["fivebar", str(ref), "--check", "--thigh-m", str(1.7 * 0.2405),
+              "--leg-m", str(1.7 * 0.252)])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert press.removeprefix("five-bar: ").split(" (t = ")[0] in err
     assert (tmp_path / "s" / "references" / "06_heel_slide_ref.csv").is_file()
 
 

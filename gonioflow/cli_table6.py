@@ -45,6 +45,8 @@ def table6(replay_dirs: tuple[Path, ...], output: Path | None) -> None:
             raise InputError(str(output), "the output must end in .csv or .md")
         if output.is_dir() or (suffix == ".md" and output.with_suffix(".csv").is_dir()):
             raise InputError(str(output), "is a directory; give a file name")
+        for path in {output, output.with_suffix(".csv")}:
+            refuse_overwriting_other_than_table6(path)
     frame = table6_frame([read_replay_dir(d) for d in replay_dirs])
     markdown = table6_markdown(frame)
     click.echo(markdown, nl=False)
@@ -108,6 +110,21 @@ def read_replay_dir(folder: Path) -> ReplayedExercise:
         raise InputError(str(folder), f"which Table 6 exercise is it? {said}")
     number = found[0][2] if found else None
     return ReplayedExercise(name, number, float(backrest), scores)
+
+
+def refuse_overwriting_other_than_table6(path: Path) -> None:
+    """Refuse to replace an existing file that is not a Table 6 table (a reference, say)."""
+    if not path.is_file():
+        return
+    try:
+        with open(path, encoding="utf-8") as fh:
+            first = fh.readline()
+    except (OSError, UnicodeDecodeError):
+        first = ""
+    ours = first.startswith(("exercise,label,", "Table 6 layout: "))
+    if not ours:
+        raise InputError(str(path), "exists and is not a Table 6 table: refusing to overwrite "
+                         "it (choose another -o)")
 
 
 def demo_table6(output: Path, outcomes: dict[str, dict[str, tuple[str, str]]]) -> str:

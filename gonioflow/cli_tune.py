@@ -104,10 +104,16 @@ def tune(references: tuple[Path, ...], output: Path, heights: str, masses: str, 
         raise InputError("the tuning's options", _option_names(str(exc))) from None
     if output.exists() and not output.is_dir():
         raise InputError(str(output), "exists and is not a folder")
-    for name in (TUNE_JSON, CANDIDATES_CSV):
+    for name in (TUNE_JSON, CANDIDATES_CSV, *(() if references else (REFERENCES_DIR,))):
         if (output / name).exists():
             raise InputError(str(output / name), "exists already: choose another -o folder "
                              "or remove it (tune does not overwrite)")
+    try:  # a folder that cannot be written is refused now, not after the search
+        output.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=output):
+            pass
+    except OSError as exc:
+        raise InputError(str(output), f"cannot be written ({exc.strerror})") from None
     with tempfile.TemporaryDirectory() as built:
         refs, sources = load_references(references, Path(built), on_rom_violation)
         result, elapsed = _run(refs, subjects, settings, search, execution, output)

@@ -266,6 +266,10 @@ def _process_result(future: Future[Any], index: int) -> Any:
         return future.result()
     except Exception as exc:
         raise _failure(index, exc) from exc
+    except BaseException as exc:  # a task's SystemExit or KeyboardInterrupt, from its worker
+        if future.done() and not future.cancelled() and future.exception() is exc:
+            raise _failure(index, exc) from exc
+        raise
 
 
 def _broken_pool(future: Future[Any], pending: dict[Future[Any], int]) -> ExecutorError:
@@ -322,11 +326,20 @@ def _import_distributed() -> Any:
 
 def _connect(distributed: Any, scheduler: str) -> Any:
     try:
-        return distributed.Client(scheduler, timeout=DASK_CONNECT_TIMEOUT_S,
-                                  set_as_default=False)
+        client = distributed.Client(scheduler, timeout=DASK_CONNECT_TIMEOUT_S,
+                                    set_as_default=False)
     except (OSError, TimeoutError) as exc:
         message = (f"cannot reach the Dask scheduler at {scheduler} within "
                    f"{DASK_CONNECT_TIMEOUT_S:g} s ({type(exc).__name__}: {exc})")
+    else:
+        try:  # a scheduler without workers would take the tasks and never run them
+            client.wait_for_workers(1, timeout=DASK_CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError):
+            client.close()
+            message = (f"the Dask scheduler at {scheduler} has no workers (none joined "
+                       f"within {DASK_CONNECT_TIMEOUT_S:g} s)")
+        else:
+            return client
     # outside the except block: the half-built Client held by the traceback can be collected
     raise ExecutorError(message)
 

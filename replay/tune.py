@@ -338,13 +338,14 @@ class Candidate:
         out += [f"stopped: {r}" for r in sorted(self.stopped)]
         if self.failed:
             out.append("failed")
-        if (not out and self.completed == self.cases and self.objective_deg2 is None):
+        if "a score is not finite" in (self.why_infeasible or ""):  # as the text says
             out.append("not finite")
         return tuple(out)
 
     def to_dict(self) -> dict:
         """JSON-ready (``worst`` and ``peak_torque`` as dicts)."""
         d = {f: getattr(self, f) for f in self.__dataclass_fields__}
+        d["kp_per_s2"] = d.pop("kp")  # units in every key
         d["kd_per_s"] = self.kd_per_s
         d["is_paper"] = self.is_paper
         d["worst"] = None if self.worst is None else self.worst.to_dict()
@@ -379,7 +380,11 @@ class Candidate:
             "within_path_tolerance": self.within_path_tolerance,
             "cases": self.cases, "completed": self.completed, "saturated": self.saturated,
             "stopped": sum(self.stopped.values()), "failed": self.failed,
-            "why_infeasible": self.why_infeasible,
+            "why_infeasible": self.why_infeasible, "damping": self.damping,
+            "underdamped": self.underdamped,
+            "worst_model_mass_error": None if w is None else w.model_mass_error,
+            "peak_torque_height_m": None if p is None else p.subject.height_m,
+            "peak_torque_mass_kg": None if p is None else p.subject.mass_kg,
         }
 
 
@@ -738,6 +743,7 @@ def _judge(kp: float, td: float, round: int, cases: list[tuple[Subject, dict]],
             nise = row[f"{j}_normalized_ise_deg2"]
             if not _finite(nise):
                 all_finite = False
+                by_exercise[ex] = None  # its worst is unknown, not the finite joints' worst
                 continue
             if worst is None or nise > worst.value:
                 worst = Where(float(nise), ex, subject, j, float(row["model_mass_error"]))

@@ -35,3 +35,9 @@ def exits_on_two(x):
         os._exit(3)  # a worker that dies, as on a segfault or the OOM killer
     time.sleep(0.2)
     return x
+
+
+def sys_exits_on_one(x):
+    if x == 1:
+        raise SystemExit(3)  # a task that calls sys.exit: an error of that task, not ours
+    return x

@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 import pytest
-from executor_tasks import exits_on_two, fails_on_three, seeded, sleeps
+from executor_tasks import exits_on_two, fails_on_three, seeded, sleeps, sys_exits_on_one
 
 from gonioflow.replay.executors import EXECUTORS, ExecutorError, run_tasks
 
@@ -159,6 +159,21 @@ def test_a_dying_worker_process_is_an_executor_error():
     with no_new_children(), pytest.raises(ExecutorError, match="worker process died") as e:
         list(run_tasks(exits_on_two, range(6), executor="process", workers=2))
     assert e.value.index in (None, 2) and "2" in str(e.value)
+
+
+def test_a_task_calling_sys_exit_is_an_executor_error_naming_it():
+    with no_new_children(), pytest.raises(ExecutorError) as e:
+        list(run_tasks(sys_exits_on_one, range(4), executor="process", workers=2))
+    assert e.value.index == 1 and "SystemExit" in str(e.value)
+
+
+def test_a_scheduler_without_workers_is_an_executor_error_not_a_hang():
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=0, processes=True, dashboard_address=None) as empty:
+        t0 = time.monotonic()
+        with pytest.raises(ExecutorError, match="has no workers"):
+            list(run_tasks(seeded, TASKS, executor="dask", scheduler=empty.scheduler_address))
+        assert time.monotonic() - t0 < 15
 
 
 def test_an_unreachable_scheduler_is_an_executor_error_naming_it():

@@ -455,3 +455,20 @@ def test_command_help(capsys):
     assert code == 0 and "Table 6" in text and "STOPPED" in text
     code, text, _ = run(["--help"], capsys)
     assert "table6" in text
+
+
+def test_the_output_never_replaces_a_file_that_is_not_a_table(tmp_path, capsys):
+    from gonioflow.cli import main
+
+    victim = tmp_path / "victim_ref.csv"
+    victim.write_text("time_s,q1_rad\n0,0\n")
+    with pytest.raises(SystemExit) as exc:
+        main(["table6", str(tmp_path), "-o", str(victim)])
+    assert exc.value.code == 2
+    assert "is not a Table 6 table" in capsys.readouterr().err
+    assert victim.read_text() == "time_s,q1_rad\n0,0\n"
+    side = tmp_path / "t.csv"                       # -o t.md would write t.csv beside it
+    side.write_text("mine\n")
+    with pytest.raises(SystemExit) as exc:
+        main(["table6", str(tmp_path), "-o", str(tmp_path / "t.md")])
+    assert exc.value.code == 2 and side.read_text() == "mine\n"

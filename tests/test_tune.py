@@ -15,6 +15,7 @@ from gonioflow.replay.sweep import SweepReference, SweepSettings, run_task
 from gonioflow.replay.tune import (
     RELAXED_MAX_SATURATED_S,
     RELAXED_PATH_TOLERANCE_DEG,
+    Candidate,
     Subject,
     TuneError,
     tune_gains,
@@ -319,3 +320,19 @@ def test_sampled_damping_is_the_zoh_discretized_double_integrators(kp, td):
         s = np.log(z) / ts
         zetas.append(-s.real / abs(s))
     assert sampled_damping(kp, td, ts) == pytest.approx(min(min(zetas), 1.0), abs=1e-6)
+
+
+def test_cli_refuses_before_the_search_what_it_could_not_write(tmp_path, capsys):
+    ref = _reference_csv(tmp_path, "knee", KNEE)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    code, cap = _tune([ref, "-o", blocker / "sub", *SMALL], capsys)
+    assert code == 2 and "cannot be written" in cap.err and "best of" not in cap.out
+    mine = tmp_path / "t" / "references"
+    mine.mkdir(parents=True)
+    (mine / "01_straight_leg_raise_ref.csv").write_text("mine")
+    code, cap = _tune(["-o", tmp_path / "t", *SMALL], capsys)      # the bundled session
+    assert code == 2 and "references: exists already" in cap.err
+    assert (mine / "01_straight_leg_raise_ref.csv").read_text() == "mine"
+    keys = json.loads(json.dumps(Candidate(150.0, 0.1, 0, True, 0.5).to_dict()))
+    assert "kp_per_s2" in keys and "kp" not in keys                 # units in every key

@@ -110,3 +110,13 @@ def demand_pct_of_limit(result, controller, ddq_d):
     asked = np.array([free.step(result.q[k], result.dq[k], result.q_d[k], result.dq_d[k],
                                 ddq_d[k]) for k in range(result.n_ticks)])
     return 100.0 * np.abs(asked).max(axis=0) / controller.torque_limits_nm
+
+
+def run_cli(argv, capsys):
+    """Run the CLI in process; return (exit code, stdout, stderr)."""
+    from gonioflow.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    out = capsys.readouterr()
+    return exc.value.code, out.out, out.err

@@ -9,19 +9,10 @@ import sys
 import h5py
 import numpy as np
 import pandas as pd
-import pytest
 from helpers import opensignals_text, plux_header, sample
+from helpers import run_cli as run
 
 from gonioflow import __version__
-from gonioflow.cli import main
-
-
-def run(argv, capsys):
-    """Run the CLI in process; return (exit code, stdout, stderr)."""
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    out = capsys.readouterr()
-    return exc.value.code, out.out, out.err
 
 
 def good_file(tmp_path, name="rec.txt"):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import run_cli as run
 
 from gonioflow.cli import main
 from gonioflow.synth import session_files
@@ -24,11 +25,6 @@ def session(tmp_path_factory):
     return root, other
 
 
-def run(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    out = capsys.readouterr()
-    return exc.value.code, out.out, out.err
 
 
 def test_angles_csv_plot_and_suggestions(session, tmp_path, capsys):

@@ -7,8 +7,9 @@ import tomllib
 
 import pytest
 from click.testing import CliRunner
+from helpers import run_cli as run
 
-from gonioflow.cli import cli, main
+from gonioflow.cli import cli
 from gonioflow.synth import session_files
 
 
@@ -20,11 +21,6 @@ def session(tmp_path_factory):
     return root
 
 
-def run(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    out = capsys.readouterr()
-    return exc.value.code, out.out, out.err
 
 
 def test_with_protocol_writes_the_calibration_json(session, tmp_path, capsys):

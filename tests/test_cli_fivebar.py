@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import run_cli as run
 
 from gonioflow.angles_csv import format_angles_csv
-from gonioflow.cli import main
 from gonioflow.cli_fivebar import load_geometry
 from gonioflow.synth import exercise, synth_exercise
 from gonioflow.trajectories import fivebar as fb
@@ -19,11 +19,6 @@ DEVICE = {"l1_m": 0.6119, "l2_m": 0.4679, "l3_m": 0.6119, "l4_m": 0.3419, "l5_m"
           "x_m": 0.45, "mode_chain1": 1, "mode_chain2": -1}
 
 
-def run(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    out = capsys.readouterr()
-    return exc.value.code, out.out, out.err
 
 
 def paper_angles(n=321, duration_s=32.0):

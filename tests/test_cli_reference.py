@@ -7,19 +7,12 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import run_cli as run
 from helpers import truth_angles_frame
 
 from gonioflow.angles_csv import format_angles_csv
-from gonioflow.cli import main
 from gonioflow.joints import ANGLE_COLUMNS, JOINTS
 from gonioflow.synth import synth_exercise
-
-
-def run(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    out = capsys.readouterr()
-    return exc.value.code, out.out, out.err
 
 
 def _angles_csv(tmp_path, slug, name=None):

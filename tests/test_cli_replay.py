@@ -11,8 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from helpers import heel_slide_reference_csv
-
-from gonioflow.cli import main
+from helpers import run_cli as run
 
 OUTPUTS = {"trace.csv", "scores.json", "report.html", "angles.png", "error.png", "torque.png",
            "velocity.png", "leg.png"}
@@ -22,11 +21,6 @@ TRACE = (["time_s"] + [f"q{k}_d_rad" for k in (1, 2, 3)] + [f"q{k}_rad" for k in
          + ["controller_time_s"])
 
 
-def run(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    out = capsys.readouterr()
-    return exc.value.code, out.out, out.err
 
 
 @pytest.fixture(scope="module")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from helpers import run_cli as run
 
 from gonioflow.cli import main
 from gonioflow.synth import exercise, session_files
@@ -21,11 +22,6 @@ def session(tmp_path_factory):
     return root
 
 
-def run(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    out = capsys.readouterr()
-    return exc.value.code, out.out, out.err
 
 
 def run_args(root, stem, out, *extra):

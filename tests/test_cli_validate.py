@@ -6,17 +6,9 @@ import json
 
 import numpy as np
 import pytest
+from helpers import run_cli as run
 
-from gonioflow.cli import main
 from gonioflow.sim.validation import run_table5
-
-
-def run(argv, capsys):
-    """Run the CLI in process; return (exit code, stdout, stderr)."""
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    out = capsys.readouterr()
-    return exc.value.code, out.out, out.err
 
 
 def test_table_beside_the_papers(capsys):

@@ -18,8 +18,8 @@ from contextlib import contextmanager
 import numpy as np
 import pytest
 from helpers import heel_slide_reference_csv
+from helpers import run_cli as _run
 
-from gonioflow.cli import main
 from gonioflow.replay import SimPlant, Supervisor, replay
 from gonioflow.replay import protocol as proto
 from gonioflow.replay.tcp import PlantConnectionError, TcpPlant, read_frame, serve
@@ -238,11 +238,6 @@ def ref_csv(tmp_path_factory):
     return heel_slide_reference_csv(tmp_path_factory.mktemp("ref"))
 
 
-def _run(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    out = capsys.readouterr()
-    return exc.value.code, out.out, out.err
 
 
 def test_cli_plant_serve_once_and_replay_over_tcp(ref_csv, tmp_path, capsys):

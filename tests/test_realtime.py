@@ -13,10 +13,10 @@ import time
 
 import numpy as np
 import pytest
+from helpers import run_cli as _run
 from test_cli_replay import ref_csv  # noqa: F401  (the fixture: a reference from the CLI)
 from test_protocol_tcp import server
 
-from gonioflow.cli import main
 from gonioflow.replay import SimPlant, Supervisor, replay, scores
 from gonioflow.replay.realtime import SAFE_GRAVITY_HOLD, SAFE_LAST_TORQUE, gravity_hold
 from gonioflow.replay.report import TRACE_COLUMNS, trace_csv
@@ -146,11 +146,6 @@ def short_ref(ref_csv, tmp_path_factory):  # noqa: F811
     return out
 
 
-def _run(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    out = capsys.readouterr()
-    return exc.value.code, out.out, out.err
 
 
 def test_cli_realtime_writes_the_realtime_block_and_columns(short_ref, tmp_path, capsys):

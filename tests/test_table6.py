@@ -13,6 +13,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 from helpers import heel_slide_reference_csv
+from helpers import run_cli as run
 
 from gonioflow.cli import main
 from gonioflow.replay.table6 import (
@@ -309,11 +310,6 @@ def test_html_table_is_well_formed_and_escaped():
 # ---------------------------------------------------------------------------- the command
 
 
-def run(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    out = capsys.readouterr()
-    return exc.value.code, out.out, out.err
 
 
 @pytest.fixture(scope="module")

@@ -115,6 +115,8 @@ def replay_many(time_s: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: Array
     sat_ts = sup.ts_s  # a saturated tick counts the supervisor's period, as in Supervisor
     sat_limit = sup.max_saturated_s + 1e-9 * sat_ts
     limits = sup.position_limits_rad
+    bounds = None if limits is None else (np.array([a for a, _ in limits]) - margin,
+                                          np.array([b for _, b in limits]) + margin)
     rows_q, rows_v, rows_a, rows_t = qd.tolist(), vd.tolist(), ad.tolist(), t.tolist()
 
     qs = np.empty((n, cases, 3))
@@ -133,17 +135,15 @@ def replay_many(time_s: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: Array
         qk = np.stack(state[:3], -1)
         qs[k] = qk
         dqs[k] = np.stack(state[3:], -1)
-        tripped = _check_state(qk, rows_q[k], limits, margin, tol) & active[:, None, None]
+        stopped_now = _state_trips(qk, rows_q[k], bounds, tol) & active
         start = clock()
         tau, sat, demand = cb.torques(state, rows_q[k], rows_v[k], rows_a[k], active=active)
         compute[k] = (clock() - start) / cases
         taus[k] = np.stack(tau, -1)
         demands[k] = np.stack(demand, -1)
         sats[k] = sat
-        rom_hit, track_hit = tripped[:, 0], tripped[:, 1]
-        for i in np.flatnonzero(rom_hit.any(axis=1) | track_hit[:, 0]).tolist():
-            stops[i] = _state_stop(i, k, rows_t[k], qk[i], rows_q[k], limits, margin, sup)
-        stopped_now = np.array([s is not None for s in stops]) & active
+        for i in np.flatnonzero(stopped_now).tolist():
+            stops[i] = _state_stop(i, k, rows_t[k], qk[i], rows_q[k], sup)
         watch = active & ~stopped_now
         sat_ticks = np.where(sat & watch[:, None], sat_ticks + 1, np.where(watch[:, None], 0,
                                                                            sat_ticks))
@@ -171,22 +171,17 @@ def replay_many(time_s: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: Array
     return out
 
 
-def _check_state(q, q_d, limits, margin: float, tol: float) -> np.ndarray:
-    """``(N, 2, 3)`` flags: [:, 0] the range-of-motion violations, [:, 1] tracking (any joint)."""
-    flags = np.zeros((q.shape[0], 2, 3), dtype=bool)
-    if limits is not None:
-        lo = np.array([a for a, _ in limits]) - margin
-        hi = np.array([b for _, b in limits]) + margin
-        flags[:, 0] = (q < lo) | (q > hi)
-    err = np.abs(np.array(q_d) - q)
-    flags[:, 1] = (err.max(axis=1) > tol)[:, None]
-    return flags
+def _state_trips(q, q_d, bounds, tol: float) -> np.ndarray:
+    """``(N,)``: the cases whose state leaves the range of motion plus margin, or the path."""
+    tripped = np.abs(np.array(q_d) - q).max(axis=1) > tol
+    if bounds is not None:
+        tripped |= ((q < bounds[0]) | (q > bounds[1])).any(axis=1)
+    return tripped
 
 
-def _state_stop(i: int, k: int, time_s: float, q, q_d, limits, margin: float,
-                sup: Supervisor) -> SafetyStop:
+def _state_stop(i: int, k: int, time_s: float, q, q_d, sup: Supervisor) -> SafetyStop:
     """The stop a fresh supervisor gives case ``i``'s state at tick ``k`` (its exact wording)."""
-    probe = Supervisor(limits, rom_margin_deg=sup.rom_margin_deg,
+    probe = Supervisor(sup.position_limits_rad, rom_margin_deg=sup.rom_margin_deg,
                        path_tolerance_deg=sup.path_tolerance_deg,
                        max_saturated_s=sup.max_saturated_s, ts_s=sup.ts_s)
     stop = probe.check_state(k, time_s, q.tolist(), q_d)

@@ -153,7 +153,7 @@ def sweep(references: tuple[Path, ...], output: Path, heights: str, masses: str,
         definition = {
             "schema": SCHEMA, "schema_version": SCHEMA_VERSION,
             "table_schema_version": TABLE_SCHEMA_VERSION, "gonioflow_version": __version__,
-            "exercises": [_portable(x, Path(built)) for x in sources], "axes": axes.to_dict(),
+            "exercises": [portable_source(x, Path(built)) for x in sources], "axes": axes.to_dict(),
             "settings": settings.to_dict(), "chunk_size": chunk_size, "cases": len(cases),
             "traces": traces,
         }
@@ -161,7 +161,7 @@ def sweep(references: tuple[Path, ...], output: Path, heights: str, masses: str,
                   traces=traces, built=Path(built) if not references else None)
 
 
-def _portable(source: dict, built: Path) -> dict:
+def portable_source(source: dict, built: Path) -> dict:
     """A source entry with the bundled session's temporary folder replaced by references/."""
     out = dict(source)
     for key in ("file", "sidecar"):
@@ -351,7 +351,7 @@ def run_sweep(output: Path, refs: list[SweepReference], cases: list[SweepCase],
     store = SweepStore.open(output, definition, resume=resume)
     try:
         if built is not None:
-            _copy_references(built, output / REFERENCES_DIR)
+            copy_references(built, output / REFERENCES_DIR)
         pending = [i for i in balanced_order(tasks) if i not in store.done]
         done_cases = sum(len(tasks[i].cases) for i in store.done)
         if not pending and (output / SUMMARY_JSON).exists() and (output / REPORT_HTML).exists():
@@ -396,7 +396,7 @@ def run_sweep(output: Path, refs: list[SweepReference], cases: list[SweepCase],
         store.close()
 
 
-def _copy_references(built: Path, folder: Path) -> None:
+def copy_references(built: Path, folder: Path) -> None:
     """The references built for the sweep, into the sweep's folder (atomically, file by file)."""
     from gonioflow.atomic import write_bytes_atomic
 

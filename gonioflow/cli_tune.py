@@ -16,16 +16,18 @@ from pathlib import Path
 import click
 
 from gonioflow.cli_sweep import (
+    REFERENCES_DIR,
     axis_options,
+    copy_references,
     execution_from_options,
     load_references,
+    portable_source,
     settings_from_options,
 )
 from gonioflow.errors import InputError
 
 TUNE_JSON = "tune.json"
 CANDIDATES_CSV = "tune_candidates.csv"
-REFERENCES_DIR = "references"
 #: The design range's corners (1.44-1.85 m, 50-85 kg): on the bundled session the worst
 #: tracking is at the small light corner and the largest torque at the tall heavy one.
 DEFAULT_HEIGHTS = "1.44,1.85"
@@ -118,8 +120,8 @@ def tune(references: tuple[Path, ...], output: Path, heights: str, masses: str, 
         refs, sources = load_references(references, Path(built), on_rom_violation)
         result, elapsed = _run(refs, subjects, settings, search, execution, output)
         if not references:  # the bundled session's, built for the run: kept in DIR/references
-            _copy_references(Path(built), output / REFERENCES_DIR)
-            sources = [_portable(x, Path(built)) for x in sources]
+            copy_references(Path(built), output / REFERENCES_DIR)
+            sources = [portable_source(x, Path(built)) for x in sources]
     _write_outputs(output, result, sources, execution, elapsed)
     click.echo(_summary_table(result))
     click.echo(result.verdict)
@@ -157,22 +159,6 @@ def _run(refs, subjects, settings, search: dict, execution: dict, output: Path):
     except ExecutorError as exc:
         raise InputError(str(output), f"the tuning could not run: {exc}") from None
     return result, time.monotonic() - start
-
-
-def _copy_references(built: Path, folder: Path) -> None:
-    from gonioflow.atomic import write_bytes_atomic
-
-    for path in sorted(built.iterdir()):
-        write_bytes_atomic(folder / path.name, path.read_bytes())
-
-
-def _portable(source: dict, built: Path) -> dict:
-    """A source whose file was built in ``built``, named as kept: references/NAME."""
-    out = dict(source)
-    for key in ("file", "sidecar"):
-        if out.get(key) and Path(out[key]).parent == built:
-            out[key] = f"{REFERENCES_DIR}/{Path(out[key]).name}"
-    return out
 
 
 def _range(text: str, name: str) -> tuple[float, float]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from gonioflow.angles_csv import ANGLE_NAMES
 from gonioflow.ingest.transfer import nominal_gonio_deg
-from gonioflow.plotting import display_name, png_bytes, pyplot
+from gonioflow.plotting import display_name, margins_in, png_bytes, pyplot
 
 
 def conditioning_png(rec, cal, result) -> bytes:
@@ -57,5 +57,5 @@ def conditioning_png(rec, cal, result) -> bytes:
     filt = result.report["filter"]
     fig.suptitle(f"{display_name(rec.source)}: {filt['order']}th-order Butterworth, "
                  f"{filt['cutoff_hz']:g} Hz, zero-phase")
-    fig.tight_layout()
+    margins_in(fig, left=0.9, right=0.15, top=0.45, bottom=0.55, hspace=0.12)
     return png_bytes(fig, dpi=100)

@@ -17,7 +17,7 @@ import io
 from pathlib import PurePath
 from typing import Any
 
-__all__ = ["display_name", "png_bytes", "pyplot"]
+__all__ = ["display_name", "legend_below", "margins_in", "png_bytes", "pyplot"]
 
 
 def pyplot() -> Any:
@@ -49,6 +49,59 @@ def png_bytes(fig: Any, *, dpi: int = 100) -> bytes:
     fig.savefig(buf, format="png", dpi=dpi)
     pyplot().close(fig)
     return buf.getvalue()
+
+
+def margins_in(fig: Any, *, left: float = 0.8, right: float = 0.2, top: float = 0.6,
+               bottom: float = 0.55, wspace: float = 0.2, hspace: float = 0.2) -> None:
+    """Fixed margins around a figure's panels, in inches (a layout engine's cost without it).
+
+    matplotlib's constrained and tight layouts measure every tick label before drawing, which
+    is most of a report's drawing time; the report's figures have a known shape, so their
+    margins are set once here. ``wspace`` and ``hspace`` are fractions of a panel's width and
+    height, as in :meth:`matplotlib.figure.Figure.subplots_adjust`.
+
+    Examples
+    --------
+    >>> fig = pyplot().figure(figsize=(10, 5))
+    >>> margins_in(fig, left=1.0, right=0.5, top=0.5, bottom=1.0)
+    >>> p = fig.subplotpars
+    >>> [round(float(v), 6) for v in (p.left, p.right, p.top, p.bottom)]
+    [0.1, 0.95, 0.9, 0.2]
+    >>> pyplot().close(fig)
+    """
+    width, height = (float(v) for v in fig.get_size_inches())
+    fig.subplots_adjust(left=left / width, right=1.0 - right / width, top=1.0 - top / height,
+                        bottom=bottom / height, wspace=wspace, hspace=hspace)
+
+
+def legend_below(fig: Any, axes: Any, *, ncol: int = 6, fontsize: float = 9) -> int:
+    """One legend for the figure, centred at its foot, below the panels: it never covers data.
+
+    Each label once (the first artist carrying it), labels starting with ``_`` left out.
+    Returns the legend's rows (0 without labels), for the bottom margin it needs (about 0.22 in
+    a row at 9 pt).
+
+    Examples
+    --------
+    >>> fig, ax = pyplot().subplots()
+    >>> _ = ax.plot([0, 1], label="a"), ax.plot([1, 0], label="a"), ax.plot([0, 0], label="b")
+    >>> legend_below(fig, ax, ncol=1), [t.get_text() for t in fig.legends[0].get_texts()]
+    (2, ['a', 'b'])
+    >>> pyplot().close(fig)
+    """
+    import numpy as np
+
+    seen: dict[str, object] = {}
+    for ax in np.ravel(axes):
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lab and not lab.startswith("_"):
+                seen.setdefault(lab, h)
+    if not seen:
+        return 0
+    cols = max(1, min(len(seen), int(ncol)))
+    fig.legend(list(seen.values()), list(seen), loc="lower center", bbox_to_anchor=(0.5, 0.0),
+               ncol=cols, fontsize=fontsize, frameon=False, borderaxespad=0.3)
+    return -(-len(seen) // cols)
 
 
 def display_name(source: object) -> str:

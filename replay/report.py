@@ -32,7 +32,7 @@ import numpy as np
 
 from gonioflow.joints import ANGLE_COLUMNS, JOINTS
 from gonioflow.pages import banner, details, figure, flatten, fmt, heading, label, page, table
-from gonioflow.plotting import display_name, png_bytes, pyplot
+from gonioflow.plotting import display_name, legend_below, margins_in, png_bytes, pyplot
 from gonioflow.replay.loop import ReplayResult
 
 TRACE_COLUMNS = (
@@ -368,18 +368,6 @@ def align_demonstration(time_s: Sequence[float] | np.ndarray, angles_deg: np.nda
 
 # ---------------------------------------------------------------- plots
 
-def _outside_legend(fig, axes) -> None:
-    """One legend for the figure, below the panels: it never covers data."""
-    seen: dict[str, object] = {}
-    for ax in np.ravel(axes):
-        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
-            if lab and not lab.startswith("_"):
-                seen.setdefault(lab, h)
-    if seen:
-        fig.legend(list(seen.values()), list(seen), loc="outside lower center",
-                   ncol=min(len(seen), 6), fontsize=9, frameon=False)
-
-
 def _title(name: str | None, what: str, stop) -> str:
     text = f"{display_name(name)}: {what}" if name else what
     return text if stop is None else f"{text} (stopped: {stop.reason})"
@@ -442,8 +430,7 @@ def overlay_figure(result: ReplayResult, *, backrest_deg: float | None,
         desired, actual = clinical_deg(r.q_ref, backrest_deg), clinical_deg(r.q, backrest_deg)
     else:
         desired, actual = np.degrees(r.q_ref), np.degrees(r.q)
-    fig, axes = plt.subplots(2, 3, figsize=(12, 5.4), sharex=True, layout="constrained",
-                             height_ratios=[1.6, 1])
+    fig, axes = plt.subplots(2, 3, figsize=(12, 5.4), sharex=True, height_ratios=[1.6, 1])
     for k, j in enumerate(JOINTS):
         ax = axes[0, k]
         series = [desired[:, k], actual[:, k]]
@@ -487,7 +474,9 @@ def overlay_figure(result: ReplayResult, *, backrest_deg: float | None,
                 a.axvline(r.stop.time_s, color="k", lw=1.0, ls=":", label="safety stop")
     for a in np.ravel(axes):
         a.tick_params(labelsize=8)
-    _outside_legend(fig, axes)
+    rows = legend_below(fig, axes)
+    margins_in(fig, left=0.55, right=0.15, top=0.85, bottom=0.5 + 0.22 * rows, wspace=0.17,
+               hspace=0.3)
     what = ("clinical angles and motor torques" if clinical
             else "robot joint angles (no backrest angle: no clinical angles) and motor torques")
     fig.suptitle(_title(name, what, r.stop), fontsize=11)
@@ -513,7 +502,7 @@ def thumbnail_png(result: ReplayResult, *, backrest_deg: float | None,
     desired = clinical_deg(r.q_ref, backrest_deg) if clinical else np.degrees(r.q_ref)
     actual = clinical_deg(r.q, backrest_deg) if clinical else np.degrees(r.q)
     k = JOINTS.index(joint) if joint in JOINTS else int(np.argmax(np.ptp(desired, axis=0)))
-    fig, ax = plt.subplots(figsize=(4.0, 2.5), layout="constrained")
+    fig, ax = plt.subplots(figsize=(4.0, 2.5))
     if demonstration is not None:
         ax.plot(demonstration.time_s, demonstration.angles_deg[:, k], color="0.5", lw=4.5,
                 alpha=0.45)
@@ -524,6 +513,7 @@ def thumbnail_png(result: ReplayResult, *, backrest_deg: float | None,
     ax.set_xlabel("time (s)", fontsize=11)
     ax.tick_params(labelsize=10)
     ax.grid(alpha=0.3)
+    margins_in(fig, left=0.5, right=0.12, top=0.32, bottom=0.5)
     return png_bytes(fig, dpi=80)
 
 
@@ -563,7 +553,7 @@ def plot_pngs(result: ReplayResult, *, lengths_m=None, name: str | None = None
             ax.plot(t, deg(r.dq[:, j]), color="tab:red", lw=1.2, label="actual"))),
     }
     for key, (what, ylabel, draw) in specs.items():
-        fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True, layout="constrained")
+        fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
         for j, ax in enumerate(axes):
             draw(j, ax)
             ax.set_ylabel(f"q{j + 1} {JOINTS[j]}\n{ylabel}", fontsize=8)
@@ -571,7 +561,8 @@ def plot_pngs(result: ReplayResult, *, lengths_m=None, name: str | None = None
             if r.stop is not None:
                 ax.axvline(r.stop.time_s, color="k", lw=1.0, ls=":", label="safety stop")
         axes[-1].set_xlabel("time (s)")
-        _outside_legend(fig, axes)
+        rows = legend_below(fig, axes)
+        margins_in(fig, left=0.85, right=0.15, top=0.4, bottom=0.5 + 0.22 * rows, hspace=0.1)
         fig.suptitle(_title(name, what, r.stop))
         out[key] = png_bytes(fig, dpi=80)
     if lengths_m is not None:
@@ -653,7 +644,7 @@ def leg_png(result: ReplayResult, lengths_m, *, instants: int = 6,
     cols = min(3, len(ticks))
     rows = -(-len(ticks) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.4 * rows + 0.8),
-                             squeeze=False, layout="constrained")
+                             squeeze=False)
     for ax in axes.ravel()[len(ticks):]:
         ax.set_visible(False)
     for ax, k, d, a in zip(axes.ravel(), ticks, desired, actual, strict=False):
@@ -668,7 +659,9 @@ def leg_png(result: ReplayResult, lengths_m, *, instants: int = 6,
         ax.set_ylabel("y (m)", fontsize=10)
         ax.tick_params(labelsize=9)
         ax.grid(alpha=0.3)
-    _outside_legend(fig, axes[:1, :1])
+    lines = legend_below(fig, axes[:1, :1])
+    margins_in(fig, left=0.6, right=0.15, top=0.55, bottom=0.5 + 0.22 * lines, wspace=0.3,
+               hspace=0.35)
     fig.suptitle(_title(name, "leg, thigh-shank-foot (hip at the origin)", r.stop))
     return png_bytes(fig, dpi=90)
 

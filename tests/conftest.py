@@ -1,10 +1,20 @@
-"""Test-suite configuration: the end-to-end modules of several seconds each are marked ``slow``.
+"""Test-suite configuration: slow modules marked, and the demo run once for the whole session.
 
-They run by default (and in ``.ci/run``); ``pytest -m "not slow"`` leaves them out while
-iterating. Marking by module here keeps the test files themselves free of it.
+The end-to-end modules of several seconds each are marked ``slow``. They run by default (and
+in ``.ci/run``); ``pytest -m "not slow"`` leaves them out while iterating. Marking by module
+here keeps the test files themselves free of it.
+
+``gonioflow demo`` is the suite's costliest step; ``test_demo.py`` and ``test_browser.py`` both
+read its output. It runs once per session (:func:`demo_run`), and under pytest-xdist's
+``--dist loadscope`` the two modules are one scope (:data:`SHARED_SCOPES`), so that one worker
+runs both against the one demo folder instead of each worker running the demo.
 """
 
 from __future__ import annotations
+
+import contextlib
+import io
+from pathlib import Path
 
 import pytest
 
@@ -19,3 +29,36 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if item.path.name in SLOW_MODULES:
             item.add_marker(pytest.mark.slow)
+
+
+#: Test modules scheduled as the scope of another (they share a session fixture's output).
+SHARED_SCOPES = {"tests/test_browser.py": "tests/test_demo.py"}
+
+
+def pytest_xdist_make_scheduler(config, log):
+    """Under ``--dist loadscope``, schedule the modules of :data:`SHARED_SCOPES` together."""
+    if config.getoption("dist", None) != "loadscope":
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+
+    class SharedScopeScheduling(LoadScopeScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            scope = super()._split_scope(nodeid)
+            return SHARED_SCOPES.get(scope, scope)
+
+    return SharedScopeScheduling(config, log)
+
+
+@pytest.fixture(scope="session")
+def demo_run(tmp_path_factory) -> tuple[Path, int, str]:
+    """``gonioflow demo`` run once: its output folder, exit code and printed output.
+
+    The tests that use it only read the folder.
+    """
+    from gonioflow.cli import main
+
+    out = tmp_path_factory.mktemp("demo") / "demo"
+    buffer = io.StringIO()
+    with pytest.raises(SystemExit) as exc, contextlib.redirect_stdout(buffer):
+        main(["demo", "-o", str(out)])
+    return out, exc.value.code, buffer.getvalue()

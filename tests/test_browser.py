@@ -11,16 +11,12 @@ chromedriver is absent (``.ci/run`` installs Debian's ``chromium`` and ``chromiu
 
 from __future__ import annotations
 
-import contextlib
-import io
 import os
 import shutil
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
 import pytest
-
-from gonioflow.cli import main
 
 pytestmark = pytest.mark.browser
 
@@ -62,11 +58,10 @@ def browser():
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    out = tmp_path_factory.mktemp("browser") / "demo"
-    with pytest.raises(SystemExit) as exc, contextlib.redirect_stdout(io.StringIO()):
-        main(["demo", "-o", str(out)])
-    assert exc.value.code == 0
+def demo(demo_run):
+    """The demo's folder (run once for the session, conftest)."""
+    out, code, _ = demo_run
+    assert code == 0
     return out
 
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 
 import numpy as np
@@ -15,13 +13,9 @@ from gonioflow.cli.files import bundled_session_dir
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    """The demo, run once for the module: its folder, exit code and printed output."""
-    out = tmp_path_factory.mktemp("d") / "demo"
-    buffer = io.StringIO()
-    with pytest.raises(SystemExit) as exc, contextlib.redirect_stdout(buffer):
-        main(["demo", "-o", str(out)])
-    return out, exc.value.code, buffer.getvalue()
+def demo(demo_run):
+    """The demo, run once for the session (conftest): its folder, exit code and printed output."""
+    return demo_run
 
 
 def test_demo_writes_calibration_and_angles_that_match_the_truth(demo):

@@ -29,7 +29,6 @@ from gonioflow.replay.setup import ReplaySettings
 
 #: The demo's two replays of each reference: folder suffix, friction compensation, heading.
 REPLAYED = ("safe", "not_safe", "aborted")  # a replay's outcomes (its verdicts)
-REPLAYED = ("safe", "not_safe", "aborted")  # a replay's outcomes (its verdicts)
 REPLAY_WAYS = (("replay", False, "replay: the paper's law"),
                ("replay_fc", True, "replay: --friction-compensation"))
 

@@ -18,6 +18,7 @@ import os
 import shutil
 import tempfile
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 from gonioflow.errors import InputError
@@ -247,6 +248,24 @@ class OutputSet:
         """Remove ``target`` at the commit (an earlier run's output this run does not make)."""
         self._removals.append(Path(target).absolute())
 
+    # ---- sharing the set with worker processes
+    def share(self) -> SharedOutputs:
+        """What a worker process needs to write into this set (:class:`SharedOutputs`).
+
+        The set is opened (its staging folder made). The worker writes through
+        :meth:`SharedOutputs.outputs`, a set of its own that stages into this set's folder and
+        is never committed there; this process then takes its files with :meth:`adopt`, in
+        the order the worker wrote them.
+        """
+        self.open()
+        return SharedOutputs(self.root, self.staging)
+
+    def adopt(self, written: SharedWrites) -> None:
+        """Take a worker's staged files and removals into the set, in their writing order."""
+        for target, staged in written.targets:
+            self._targets.setdefault(Path(target), Path(staged))
+        self._removals.extend(Path(t) for t in written.removals)
+
     # ---- committing
     def commit(self) -> None:
         """Move every staged file into place (renames only); roll back if one fails."""
@@ -309,6 +328,46 @@ class OutputSet:
             with contextlib.suppress(OSError):
                 p.rmdir()  # only when empty
         self._made.clear()
+
+
+@dataclass(frozen=True)
+class SharedWrites:
+    """A worker's writes into a shared output set: (target, staged path) pairs and removals."""
+
+    targets: tuple[tuple[str, str], ...]
+    removals: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class SharedOutputs:
+    """An :class:`OutputSet`'s root and staging folder, to write into it from another process.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> with OutputSet(d) as outs:
+    ...     shared = outs.share()                 # pickled to a worker process
+    ...     mine = shared.outputs()               # in the worker
+    ...     mine.write_text(d / "a.txt", "from a worker")
+    ...     outs.adopt(shared.written(mine))      # back in this process
+    >>> (d / "a.txt").read_text()
+    'from a worker'
+    """
+
+    root: Path
+    staging: Path
+
+    def outputs(self) -> OutputSet:
+        """A set staging into the shared folder; hand it to :meth:`written`, never commit it."""
+        outs = OutputSet(self.root)
+        outs.staging = self.staging
+        return outs
+
+    def written(self, outs: OutputSet) -> SharedWrites:
+        """What ``outs`` (from :meth:`outputs`) wrote, for :meth:`OutputSet.adopt`."""
+        return SharedWrites(tuple((str(t), str(s)) for t, s in outs._targets.items()),
+                            tuple(str(t) for t in outs._removals))
 
 
 def _linked(target: Path, backup: Path) -> bool:

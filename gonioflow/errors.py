@@ -50,3 +50,7 @@ class InputError(GonioflowError):
     def __str__(self) -> str:
         text = f"{self.file}: {self.what}"
         return f"{text}, {self.where}" if self.where else text
+
+    def __reduce__(self) -> tuple:
+        """Pickle by the three parts (a refusal raised in a worker process reaches the CLI)."""
+        return (type(self), (self.file, self.what, self.where))

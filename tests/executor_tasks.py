@@ -50,3 +50,17 @@ def writes_pid_then_sleeps(folder):
     (Path(folder) / f"{os.getpid()}.pid").write_text(str(os.getppid()))
     time.sleep(120)
     return os.getpid()
+
+
+def writes_into_a_shared_set(task):
+    """Write two files (and a removal) into a shared output set from a worker; what it wrote."""
+    shared, name, fail = task
+    outs = shared.outputs()
+    outs.write_text(shared.root / name / "b.txt", f"{name} b, pid {os.getpid()}")
+    outs.write_text(shared.root / f"{name}.txt", f"{name}, pid {os.getpid()}")
+    outs.remove(shared.root / f"stale_{name}.txt")
+    if fail:
+        from gonioflow.errors import InputError
+
+        raise InputError(f"{name}.txt", "refused in a worker", "line 3")
+    return shared.written(outs)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from gonioflow.atomic import atomic_path, write_bytes_atomic
@@ -65,3 +67,62 @@ def test_output_set_replaces_files_keeping_others_and_removes_stale(tmp_path):
         assert (tmp_path / "ref.csv").read_text() == "old"  # nothing in place before the end
     assert (tmp_path / "ref.csv").read_text() == "new"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mine.txt", "ref.csv"]
+
+
+def test_output_set_shared_with_worker_processes_commits_their_files_in_order(tmp_path):
+    """Files written by spawned workers into a shared set land at the commit, in adoption order."""
+    from executor_tasks import writes_into_a_shared_set
+
+    from gonioflow.atomic import OutputSet
+    from gonioflow.studies.executors import run_tasks
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "stale_y.txt").write_text("old")
+    (out / "x.txt").write_text("old x")
+    with OutputSet(out) as outs:
+        shared = outs.share()
+        results = dict(run_tasks(writes_into_a_shared_set,
+                                 [(shared, "x", False), (shared, "y", False)],
+                                 executor="process", workers=2))
+        for index in sorted(results):
+            outs.adopt(results[index])
+        # nothing in place before the commit
+        assert (out / "x.txt").read_text() == "old x" and not (out / "y.txt").exists()
+        order = [t.name for t, _ in outs._targets.items()]
+    assert order == ["b.txt", "x.txt", "b.txt", "y.txt"]
+    pids = {(out / f"{n}.txt").read_text().split("pid ")[1] for n in "xy"}
+    assert str(os.getpid()) not in pids  # written by the workers, not here
+    assert (out / "x" / "b.txt").read_text().startswith("x b")
+    assert sorted(p.name for p in out.iterdir()) == ["x", "x.txt", "y", "y.txt"]  # stale removed
+
+
+def test_a_refusal_in_a_worker_keeps_its_words_and_the_set_leaves_nothing(tmp_path):
+    from executor_tasks import writes_into_a_shared_set
+
+    from gonioflow.atomic import OutputSet
+    from gonioflow.errors import InputError
+    from gonioflow.studies.executors import ExecutorError, run_tasks
+
+    out = tmp_path / "out"
+    with pytest.raises(ExecutorError) as exc, OutputSet(out) as outs:
+        shared = outs.share()
+        for _, written in run_tasks(writes_into_a_shared_set, [(shared, "z", True)],
+                                    executor="process", workers=1):
+            outs.adopt(written)
+    cause = exc.value.__cause__
+    assert isinstance(cause, InputError)
+    assert (cause.file, cause.what, cause.where) == ("z.txt", "refused in a worker", "line 3")
+    assert str(cause) == "z.txt: refused in a worker, line 3"
+    assert not out.exists()  # the folder made for the set is gone again
+
+
+def test_input_error_pickles_with_its_three_parts():
+    import pickle
+
+    from gonioflow.errors import InputError
+
+    for err in (InputError("a.csv", "bad", "line 2"), InputError("b.csv", "bad")):
+        back = pickle.loads(pickle.dumps(err))
+        assert (back.file, back.what, back.where, str(back)) == (
+            err.file, err.what, err.where, str(err))

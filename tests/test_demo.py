@@ -158,6 +158,32 @@ def test_demo_takes_the_replay_options(tmp_path, capsys):
     assert exc.value.code == 2 and err.startswith("error: --kp") and not (tmp_path / "d").exists()
 
 
+def test_demo_workers_option(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["demo", "--help"])
+    assert "--workers" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exc:
+        main(["demo", "-o", str(tmp_path / "d"), "--workers", "0"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "--workers" in err and not (tmp_path / "d").exists()
+
+
+def test_demo_prints_each_exercise_together_in_the_exercises_order(demo):
+    """The exercises run in worker processes (one per CPU); their lines come out in order."""
+    out, code, text = demo
+    stems = [line.split(":")[0] for line in text.splitlines()
+             if line.startswith("0") and "rows at 50 Hz" in line]
+    assert stems == [f"{p.stem}.txt" for p in sorted(bundled_session_dir().glob("0*.txt"))
+                     if not p.stem.endswith("truth")] and len(stems) == 6
+    # each exercise's lines are together: its reference and replays before the next one's
+    lines = text.splitlines()
+    starts = [next(i for i, line in enumerate(lines) if line.startswith(s)) for s in stems]
+    for stem, k, end in zip(stems, starts, [*starts[1:], len(lines)], strict=True):
+        block = "\n".join(lines[k:end])
+        stem = stem.removesuffix(".txt")
+        assert f"{stem}_ref.csv" in block and f"{stem}_replay_fc" in block, stem
+
+
 def test_demo_reports_draw_the_recorded_demonstration(demo):
     """The demo writes its files as a set: each report still finds its reference's angles."""
     out = demo[0]

@@ -12,7 +12,10 @@ has all six rows.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
@@ -24,8 +27,12 @@ from gonioflow.cli.files import (
     refuse_file_as_folder,
 )
 from gonioflow.cli.replay_options import replay_options
-from gonioflow.errors import InputError
+from gonioflow.errors import GonioflowError, InputError
 from gonioflow.replay.setup import ReplaySettings
+
+if TYPE_CHECKING:
+    from gonioflow.atomic import SharedOutputs, SharedWrites
+    from gonioflow.calibrate import Calibration
 
 #: The demo's two replays of each reference: folder suffix, friction compensation, heading.
 REPLAYED = ("safe", "not_safe", "aborted")  # a replay's outcomes (its verdicts)
@@ -36,8 +43,11 @@ REPLAY_WAYS = (("replay", False, "replay: the paper's law"),
 @click.command("demo")
 @click.option("-o", "--output", type=click.Path(path_type=Path), default=Path("gonioflow-demo"),
               show_default=True, help="Folder for the demo's output.")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Processes the exercises are shared out to  [default: one per CPU, at most "
+                   "one per exercise]; 1 runs them in this process. The output is the same.")
 @replay_options(friction=False)
-def demo(output: Path, replay_settings: ReplaySettings) -> None:
+def demo(output: Path, workers: int | None, replay_settings: ReplaySettings) -> None:
     """Run the pipeline on the session bundled in data/ and say where the results are.
 
     Every recording is read and summarized (<name>.summary.json); the calibration recording is
@@ -63,19 +73,26 @@ def demo(output: Path, replay_settings: ReplaySettings) -> None:
 
     refuse_file_as_folder(output)
     with OutputSet(output) as outs:  # the demo's files land together at the end
-        _demo(output, outs, replay_settings)
+        _demo(output, outs, replay_settings, workers or _cpus())
     click.echo(f"index of the reports: {(output / 'index.html').resolve()}")
     click.echo(f"demo output in {output.resolve()}")
 
 
-def _demo(output: Path, outs, replay_settings: ReplaySettings) -> None:
-    """Every stage of the demo into ``outs``."""
-    from gonioflow.ingest import read_recording
-    from gonioflow.ingest.summary import summarize
-    from gonioflow.pipeline import angles_stage
-    from gonioflow.plot_angles import conditioning_png
+def _cpus() -> int:
+    """The CPUs this process may run on."""
+    import os
 
-    write_text_atomic, write_bytes_atomic = outs.write_text, outs.write_bytes
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _demo(output: Path, outs, replay_settings: ReplaySettings, workers: int = 1) -> None:
+    """Every stage of the demo into ``outs``."""
+    from gonioflow.ingest.summary import summarize
+
+    write_text_atomic = outs.write_text
     rec, cal, exercises = bundled_session()
     calibration = bundled_session_dir() / "calibration.txt"
     write_text_atomic(output / "calibration.summary.json", jsonio.dumps(summarize(rec), indent=2))
@@ -87,23 +104,13 @@ def _demo(output: Path, outs, replay_settings: ReplaySettings) -> None:
     gains = ", ".join(f"{j} {jc.gain_counts_per_deg:.1f}" for j, jc in cal.joints.items())
     click.echo(f"{calibration.name}: {len(rec.events)} button events; gains (counts/deg): "
                f"{gains}" + (f"; {len(cal.warnings)} warning(s)" if cal.warnings else ""))
-    for path in exercises:
-        rec = read_recording(path)
-        write_text_atomic(output / f"{path.stem}.summary.json",
-                          jsonio.dumps(summarize(rec), indent=2))
-        angles = angles_stage(rec, cal, cal_source="calibration.json")
-        result = angles.conditioned
-        write_text_atomic(output / f"{path.stem}_angles.csv", angles.csv_text)
-        write_bytes_atomic(output / f"{path.stem}_angles.png",
-                           conditioning_png(rec, cal, result))
-        ranges = ", ".join(
-            f"{name.split('_')[0]} {result.frame[name].min():.0f}..{result.frame[name].max():.0f}"
-            for name in result.frame.columns[1:4])
-        click.echo(f"{path.name}: {len(result.frame)} rows at 50 Hz, "
-                   f"{len(result.report['gaps_filled'])} gap(s) filled; deg: {ranges}")
-        outcomes[path.stem] = {"angles": ("written", f"{path.stem}_angles.csv")}
-        outcomes[path.stem] |= _later_stages(output, path.stem, angles.csv_text,
-                                             replay_settings, outs)
+    tasks = [_ExerciseTask(output, path, cal, replay_settings, outs.share())
+             for path in exercises]
+    for done in _run_exercises(tasks, workers):
+        click.echo(done.stdout, nl=False)
+        click.echo(done.stderr, nl=False, err=True)
+        outs.adopt(done.written)
+        outcomes[done.stem] = done.outcomes
     table6_html = demo_table6(output, outcomes, outs)
     click.echo(f"Table 6 beside the paper: {(output / 'table6.md').resolve()}")
     index = output / "index.html"
@@ -122,6 +129,83 @@ def _demo(output: Path, outs, replay_settings: ReplaySettings) -> None:
                       "- table6.csv / table6.md: the replays in the layout of the paper's "
                       "Table 6, beside its figures\n"
                       "- index.html: every exercise's stages and a link to its replay report\n")
+
+
+@dataclass(frozen=True)
+class _ExerciseTask:
+    """One exercise of the demo, from its recording to its replays (a worker's task)."""
+
+    output: Path
+    path: Path
+    cal: Calibration
+    settings: ReplaySettings
+    shared: SharedOutputs
+
+
+@dataclass(frozen=True)
+class _ExerciseDone:
+    stem: str
+    outcomes: dict[str, tuple[str, str]]
+    written: SharedWrites
+    stdout: str
+    stderr: str
+
+
+def _exercise(task: _ExerciseTask) -> _ExerciseDone:
+    """Read, condition, build, replay one exercise into the shared output set; what it printed.
+
+    Runs in a worker process (or in this one): its printed lines are returned, to be printed
+    in the exercises' order.
+    """
+    import contextlib
+    import io
+
+    from gonioflow.ingest import read_recording
+    from gonioflow.ingest.summary import summarize
+    from gonioflow.pipeline import angles_stage
+    from gonioflow.plot_angles import conditioning_png
+
+    output, path, cal, outs = task.output, task.path, task.cal, task.shared.outputs()
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rec = read_recording(path)
+        outs.write_text(output / f"{path.stem}.summary.json",
+                        jsonio.dumps(summarize(rec), indent=2))
+        angles = angles_stage(rec, cal, cal_source="calibration.json")
+        result = angles.conditioned
+        outs.write_text(output / f"{path.stem}_angles.csv", angles.csv_text)
+        outs.write_bytes(output / f"{path.stem}_angles.png", conditioning_png(rec, cal, result))
+        ranges = ", ".join(
+            f"{name.split('_')[0]} {result.frame[name].min():.0f}..{result.frame[name].max():.0f}"
+            for name in result.frame.columns[1:4])
+        click.echo(f"{path.name}: {len(result.frame)} rows at 50 Hz, "
+                   f"{len(result.report['gaps_filled'])} gap(s) filled; deg: {ranges}")
+        outcomes = {"angles": ("written", f"{path.stem}_angles.csv")}
+        outcomes |= _later_stages(output, path.stem, angles.csv_text, task.settings, outs)
+    return _ExerciseDone(path.stem, outcomes, task.shared.written(outs), out.getvalue(),
+                         err.getvalue())
+
+
+def _run_exercises(tasks: list[_ExerciseTask], workers: int) -> Iterator[_ExerciseDone]:
+    """Each task's result, in the tasks' order; ``workers`` > 1: in that many processes."""
+    from gonioflow.studies.executors import ExecutorError, run_tasks
+
+    workers = min(workers, len(tasks))
+    if workers <= 1:
+        yield from map(_exercise, tasks)
+        return
+    done: dict[int, _ExerciseDone] = {}
+    nxt = 0
+    try:
+        for index, result in run_tasks(_exercise, tasks, executor="process", workers=workers):
+            done[index] = result
+            while nxt in done:
+                yield done.pop(nxt)
+                nxt += 1
+    except ExecutorError as exc:
+        if isinstance(exc.__cause__, GonioflowError):  # a refusal: the worker's own words
+            raise exc.__cause__ from None
+        raise
 
 
 def _later_stages(output: Path, stem: str, angles_csv: str, settings: ReplaySettings,

@@ -12,6 +12,7 @@ and that nothing new (no staging folder, no partial file) is left.
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import resource
 import shutil
@@ -51,8 +52,23 @@ class Disk:
         os.truncate(filler, max(size - (free // page) * page, 0))
 
     def run(self, *argv: str) -> tuple[int, str]:
-        """Run ``gonioflow ARGV`` in a subprocess: the exit code and stderr."""
+        """Run ``gonioflow ARGV``: the exit code and stderr.
+
+        In this process where the disk itself is full (tmpfs) or nothing is limited; in a
+        subprocess under the file-size limit otherwise (the limit is the process's).
+        """
         limit = self.limit
+        if self.mode == "tmpfs" or limit is None:
+            from gonioflow.cli import main
+
+            err = io.StringIO()
+            with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+                try:
+                    main(list(argv))
+                    code = 0
+                except SystemExit as exc:
+                    code = exc.code if isinstance(exc.code, int) else 1
+            return code, err.getvalue()
 
         def preexec() -> None:
             if limit is not None:

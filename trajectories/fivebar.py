@@ -698,40 +698,109 @@ closer than 0.01 m
         raise FiveBarError("thresholds must be finite, min margin >= 0 m and min parallel "
                            "angle in 0..90 deg", kind="input")
 
-    margins = boundary_margins(xe, ye, g)
-    reachable = (margins >= 0).all(axis=1)
-    q = np.full((t.size, 4), np.nan)
-    if reachable.any():
-        q[reachable] = inverse_kinematics(xe[reachable], ye[reachable], g)
-    par = np.where(reachable, parallel_margin(q), np.nan)
-    min_par = math.radians(min_parallel_deg)
-    checks = (
-        ("below_floor", ye < g.min_heel_y_m),
-        ("unreachable", ~reachable),
-        ("boundary", reachable & (margins < min_margin_m).any(axis=1)),
-        ("parallel", reachable & (par < min_par)),
-    )
-    first = [(int(np.flatnonzero(mask)[0]), k) for k, (_, mask) in enumerate(checks) if mask.any()]
-    if first:
-        i, k = min(first)
-        kind = checks[k][0]
-        raise FiveBarError(_refusal_text(kind, i, xe, ye, margins, par, g, min_margin_m,
-                                         min_parallel_deg),
-                           kind=kind, index=i, time_s=_at(t, i))
-
-    branch = assembly_branch(q)
-    flips = np.flatnonzero(branch[1:] != branch[0])
-    if flips.size:
-        i = int(flips[0]) + 1
-        raise FiveBarError(f"the heel crosses the parallel singularity (L3 and L4 aligned) "
-                           f"between t = {t[i - 1]:.3f} s and this sample", kind="branch",
-                           index=i, time_s=_at(t, i))
+    checked = check_paths(xe[None, :], ye[None, :], g, min_margin_m=min_margin_m,
+                          min_parallel_deg=min_parallel_deg)
+    refusal = checked.refusal(0, t)
+    if refusal is not None:
+        raise refusal
+    q, margins, par, branch = (checked.q_rad[0], checked.margins_m[0], checked.parallel_rad[0],
+                               checked.branch[0])
     q = np.column_stack([np.unwrap(q[:, 0]), np.unwrap(q[:, 1]), q[:, 2], q[:, 3]])
     jac = ik_jacobian(q, g)
     dq = np.einsum("nij,nj->ni", jac, np.column_stack([vx, vy]))
     return FiveBarTrajectory(time_s=t, xe_m=xe, ye_m=ye, q_rad=q, dq_rad_s=dq,
                              boundary_margin_m=margins, parallel_margin_rad=par,
                              condition_number=condition_number(q, g), branch=int(branch[0]))
+
+
+#: The kinds of :func:`check_paths`' refusals at one sample, in the order they are tested.
+SAMPLE_CHECKS = ("below_floor", "unreachable", "boundary", "parallel")
+
+
+@dataclass(frozen=True)
+class CheckedPaths:
+    """:func:`check_paths`' result: per path (row), the joint angles, margins and first fault.
+
+    ``q_rad`` (r, n, 4) NaN where out of reach; ``margins_m`` (r, n, 2) per chain;
+    ``parallel_rad`` (r, n) NaN where out of reach; ``branch`` (r, n) the assembly branch
+    (meaningful where reachable); ``kind`` (r,) the refusal's kind (``""``: served) and
+    ``index`` (r,) its sample (-1: served).
+    """
+
+    xe_m: np.ndarray
+    ye_m: np.ndarray
+    geometry: Geometry
+    min_margin_m: float
+    min_parallel_deg: float
+    q_rad: np.ndarray
+    margins_m: np.ndarray
+    parallel_rad: np.ndarray
+    branch: np.ndarray
+    kind: np.ndarray
+    index: np.ndarray
+
+    @property
+    def served(self) -> np.ndarray:
+        """Per path: no refusal."""
+        return self.kind == ""
+
+    def refusal(self, row: int, time_s: np.ndarray) -> FiveBarError | None:
+        """The :class:`FiveBarError` :func:`solve_trajectory` raises for path ``row``, or None."""
+        kind, i = str(self.kind[row]), int(self.index[row])
+        if not kind:
+            return None
+        t = time_s
+        if kind == "branch":
+            return FiveBarError(f"the heel crosses the parallel singularity (L3 and L4 "
+                                f"aligned) between t = {t[i - 1]:.3f} s and this sample",
+                                kind="branch", index=i, time_s=_at(t, i))
+        text = _refusal_text(kind, i, self.xe_m[row], self.ye_m[row], self.margins_m[row],
+                             self.parallel_rad[row], self.geometry, self.min_margin_m,
+                             self.min_parallel_deg)
+        return FiveBarError(text, kind=kind, index=i, time_s=_at(t, i))
+
+
+def check_paths(xe: np.ndarray, ye: np.ndarray, geometry: Geometry, *,
+                min_margin_m: float = DEFAULT_MIN_MARGIN_M,
+                min_parallel_deg: float = DEFAULT_MIN_PARALLEL_DEG) -> CheckedPaths:
+    """The safety checks of :func:`solve_trajectory` on several heel paths at once.
+
+    ``xe`` and ``ye`` are (r, n) float arrays: r paths of n samples each, taken as they are
+    (finite; no checks here). Per path, the first offending sample, in this order of checks at
+    that sample: the floor, reach, the workspace boundary, the parallel singularity
+    (:data:`SAMPLE_CHECKS`); then a jump of the assembly branch (``"branch"``). The device's
+    lengths, placement and modes matter here, not the subject's leg.
+
+    Examples
+    --------
+    >>> geo = Geometry(*TABLE_II_LENGTHS_M, l5_m=1.125, x_m=0.45, mode_chain1=1, mode_chain2=-1)
+    >>> xe, ye = heel_position(np.radians([180.0, 150.0, 116.0]), 0.0, geo)
+    >>> checked = check_paths(np.stack([xe, xe - 0.1]), np.stack([ye, ye]), geo)
+    >>> checked.kind.tolist(), checked.index.tolist()
+    (['', 'unreachable'], [-1, 2])
+    """
+    g = geometry
+    r, n = xe.shape
+    margins = boundary_margins(xe.ravel(), ye.ravel(), g).reshape(r, n, 2)
+    reachable = (margins >= 0).all(axis=2)
+    q = np.full((r, n, 4), np.nan)
+    if reachable.any():
+        q[reachable] = inverse_kinematics(xe[reachable], ye[reachable], g)
+    flat = q.reshape(-1, 4)
+    par = np.where(reachable, parallel_margin(flat).reshape(r, n), np.nan)
+    masks = np.stack([ye < g.min_heel_y_m, ~reachable,
+                      reachable & (margins < min_margin_m).any(axis=2),
+                      reachable & (par < math.radians(min_parallel_deg))])   # (4, r, n)
+    first = np.where(masks.any(axis=2), masks.argmax(axis=2), n)            # (4, r)
+    index = first.min(axis=0)
+    kinds = np.array(SAMPLE_CHECKS, dtype=object)[first.argmin(axis=0)]     # ties: lower check
+    branch = assembly_branch(flat).reshape(r, n)
+    flips = branch[:, 1:] != branch[:, :1]
+    jumped = (index == n) & flips.any(axis=1)
+    kind = np.where(index < n, kinds, np.where(jumped, "branch", "")).astype(object)
+    index = np.where(index < n, index, np.where(jumped, flips.argmax(axis=1) + 1, -1))
+    return CheckedPaths(xe, ye, g, min_margin_m, min_parallel_deg, q, margins, par, branch,
+                        kind, index)
 
 
 def _refusal_text(kind, i, xe, ye, margins, par, g, min_margin_m, min_parallel_deg) -> str:

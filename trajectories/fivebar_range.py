@@ -98,26 +98,6 @@ class RangeReport:
                    for r in self.rows)
 
 
-def _row(geo, exercise, n, min_margin_m, min_parallel_deg) -> RangeRow:
-    xe, ye = exercise_heel_path(exercise, geo, n)
-    margins = fb.boundary_margins(xe, ye, geo)
-    reach = (margins >= 0).all(axis=1)
-    par = np.full(xe.shape, np.nan)
-    if reach.any():
-        par[reach] = fb.parallel_margin(fb.inverse_kinematics(xe[reach], ye[reach], geo))
-    t = np.arange(xe.size, dtype=float)
-    zero = np.zeros_like(xe)
-    try:
-        fb.solve_trajectory(t, xe, ye, zero, zero, geo, min_margin_m=min_margin_m,
-                            min_parallel_deg=min_parallel_deg)
-        reason = ""
-    except fb.FiveBarError as exc:
-        reason = f"{exc.kind} at {100 * (exc.index or 0) / max(xe.size - 1, 1):.0f} %: {exc}"
-    return RangeRow(geo.thigh_m, geo.leg_m, exercise, reason == "",
-                    float(margins.min()),
-                    float(np.degrees(np.nanmin(par))) if reach.any() else float("nan"), reason)
-
-
 def check_design_range(geometry: fb.Geometry, *, grid: int = 3,
                        exercises: tuple[str, ...] = EXERCISES, n: int = 121,
                        min_margin_m: float = fb.DEFAULT_MIN_MARGIN_M,
@@ -137,10 +117,24 @@ def check_design_range(geometry: fb.Geometry, *, grid: int = 3,
         raise ValueError("grid must be >= 1")
     thighs = np.linspace(*TABLE_I_THIGH_M, grid) if grid > 1 else [np.mean(TABLE_I_THIGH_M)]
     legs = np.linspace(*TABLE_I_LEG_M, grid) if grid > 1 else [np.mean(TABLE_I_LEG_M)]
+    cases = [(geometry.with_subject(thigh_m=round(float(thigh), 6), leg_m=round(float(leg), 6)),
+              ex) for thigh, leg in itertools.product(thighs, legs) for ex in exercises]
+    paths = [exercise_heel_path(ex, geo, n) for geo, ex in cases]
+    checked = fb.check_paths(np.stack([p[0] for p in paths]), np.stack([p[1] for p in paths]),
+                             geometry, min_margin_m=min_margin_m,
+                             min_parallel_deg=min_parallel_deg)
+    t = np.arange(n, dtype=float)
     rows = []
-    for thigh, leg in itertools.product(thighs, legs):
-        geo = geometry.with_subject(thigh_m=round(float(thigh), 6), leg_m=round(float(leg), 6))
-        rows += [_row(geo, ex, n, min_margin_m, min_parallel_deg) for ex in exercises]
+    for k, (geo, ex) in enumerate(cases):
+        exc = checked.refusal(k, t)
+        reason = "" if exc is None else \
+            f"{exc.kind} at {100 * (exc.index or 0) / max(n - 1, 1):.0f} %: {exc}"
+        par = checked.parallel_rad[k]
+        reach = np.isfinite(par)
+        rows.append(RangeRow(geo.thigh_m, geo.leg_m, ex, exc is None,
+                             float(checked.margins_m[k].min()),
+                             float(np.degrees(np.nanmin(par))) if reach.any() else float("nan"),
+                             reason))
     return RangeReport(geometry, tuple(rows))
 
 

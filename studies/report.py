@@ -35,7 +35,7 @@ from gonioflow.joints import JOINTS
 from gonioflow.pages import banner, details, figure, flatten, fmt, page
 from gonioflow.pages import escape as esc
 from gonioflow.pages import table as html_table
-from gonioflow.plotting import png_bytes, pyplot
+from gonioflow.plotting import margins_in, png_bytes, pyplot
 from gonioflow.studies.summary import CRITERIA, heatmap_grid
 
 if TYPE_CHECKING:
@@ -112,8 +112,9 @@ def _panels_png(table: pd.DataFrame, exercise: str, panels: list[tuple[str, str]
     else:
         norm = Normalize(vmin=min(0.0, float(finite.min()) if finite.size else 0.0), vmax=top)
     cmap = plt.get_cmap("viridis").with_extremes(bad="#d9d9d9")
-    fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels) + 1.2, 4.0),
-                             squeeze=False, layout="constrained")
+    width_in, height_in = 3.6 * len(panels) + 1.2, 4.0
+    fig, axes = plt.subplots(1, len(panels), figsize=(width_in, height_in), squeeze=False)
+    margins_in(fig, left=0.6, right=1.35, top=0.55, bottom=0.75, wspace=0.12)
     image = None
     for ax, (heights, masses, grid), (_, name) in zip(axes[0], grids, panels, strict=True):
         image = ax.imshow(np.ma.masked_invalid(grid), origin="lower", aspect="auto",
@@ -131,10 +132,12 @@ def _panels_png(table: pd.DataFrame, exercise: str, panels: list[tuple[str, str]
                 bright = np.isfinite(grid[i, j]) and norm(grid[i, j]) > 0.6
                 ax.text(j, i, f"{text}\n{mark}".strip(), ha="center", va="center", fontsize=6,
                         color="red" if mark else "black" if bright else "white")
-    fig.colorbar(image, ax=list(axes[0]), label=label, shrink=0.9)
+    bottom, top = fig.subplotpars.bottom, fig.subplotpars.top
+    cax = fig.add_axes((1.0 - 1.0 / width_in, bottom, 0.16 / width_in, top - bottom))
+    fig.colorbar(image, cax=cax, label=label)
     fig.suptitle(title, fontsize=10)
     fig.supxlabel("dashed outline: design range; F: a case failed; S: a case was stopped; "
-                  "grey: no value", fontsize=7)
+                  "grey: no value", fontsize=7, y=0.02, va="bottom")
     return png_bytes(fig, dpi=80)
 
 

@@ -64,3 +64,13 @@ def writes_into_a_shared_set(task):
 
         raise InputError(f"{name}.txt", "refused in a worker", "line 3")
     return shared.written(outs)
+
+
+def sleeps_and_marks(task):
+    """Sleep ``seconds``, then leave a file in ``folder``: a task that ran to its end."""
+    seconds, folder = task
+    time.sleep(seconds)
+    marker = os.path.join(folder, f"done-{os.getpid()}-{time.monotonic_ns()}")
+    with open(marker, "w") as fh:
+        fh.write(str(seconds))
+    return os.getpid()

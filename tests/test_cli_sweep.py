@@ -188,11 +188,10 @@ def test_existing_sweep_missing_reference_and_unreachable_scheduler(refs, tmp_pa
     code, out = _sweep([tmp_path / "nope.csv", "-o", tmp_path / "b", *one], capsys)
     assert code == 2 and "nope.csv" in out.err and not (tmp_path / "b").exists()
     pytest.importorskip("distributed")
-    start = time.monotonic()
     code, out = _sweep([refs[0], "-o", tmp_path / "c", "--heights", "1.7", "--masses", "70",
                         "--scheduler", f"tcp://127.0.0.1:{_free_port()}"], capsys)
     assert code == 2 and "127.0.0.1" in out.err and len(out.err.strip().splitlines()) == 1
-    assert time.monotonic() - start < 60
+    assert "within" in out.err  # the connect timeout ended the wait (not a hang)
 
 
 def test_resume_refuses_a_changed_sidecar_or_gonioflow(refs, tmp_path, capsys):

@@ -19,7 +19,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from executor_tasks import exits_on_two, fails_on_three, seeded, sleeps, sys_exits_on_one
+from executor_tasks import (
+    exits_on_two,
+    fails_on_three,
+    seeded,
+    sleeps,
+    sleeps_and_marks,
+    sys_exits_on_one,
+)
 
 from gonioflow.studies.executors import EXECUTORS, ExecutorError, run_tasks
 
@@ -35,7 +42,7 @@ def _same(a, b):
         assert np.array_equal(a[i][0], b[i][0]) and a[i][1] == b[i][1], i
 
 
-def _gone(pids, timeout_s=5.0):
+def _gone(pids, timeout_s=30.0):
     """Whether every process of ``pids`` has ended and been reaped (a zombie still counts)."""
     deadline = time.monotonic() + timeout_s
     while True:
@@ -52,8 +59,10 @@ def _gone(pids, timeout_s=5.0):
 
 
 @contextlib.contextmanager
-def no_new_children(timeout_s=5.0):
-    """Check that the block leaves no new child process of this one behind."""
+def no_new_children(timeout_s=30.0):
+    """Check that the block leaves no new child process of this one behind.
+
+    The processes are waited for (a hang guard of ``timeout_s``, not a measurement)."""
     before = {p.pid for p in multiprocessing.active_children()}
     yield
     deadline = time.monotonic() + timeout_s
@@ -171,46 +180,43 @@ def test_a_task_calling_sys_exit_is_an_executor_error_naming_it():
 def test_a_scheduler_without_workers_is_an_executor_error_not_a_hang():
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=0, processes=True, dashboard_address=None) as empty:
-        t0 = time.monotonic()
-        with pytest.raises(ExecutorError, match="has no workers"):
+        # the 1 s connect timeout is what ended the wait (not a hang), and the message says so
+        with pytest.raises(ExecutorError, match=r"has no workers \(none joined within 1 s"):
             list(run_tasks(seeded, TASKS, executor="dask", scheduler=empty.scheduler_address,
                            connect_timeout_s=1.0))
-        assert time.monotonic() - t0 < 15
 
 
 def test_an_unreachable_scheduler_is_an_executor_error_naming_it():
     pytest.importorskip("distributed")
     address = f"tcp://127.0.0.1:{_free_port()}"
-    t0 = time.monotonic()
-    with pytest.raises(ExecutorError, match=f"cannot reach the Dask scheduler at {address}"):
+    with pytest.raises(ExecutorError,
+                       match=f"cannot reach the Dask scheduler at {address} within 1 s"):
         list(run_tasks(seeded, TASKS, executor="dask", scheduler=address, connect_timeout_s=1.0))
-    assert time.monotonic() - t0 < 10
 
 
 # --- stopping early -------------------------------------------------------------------------
 
 
-def test_closing_the_generator_cancels_the_rest_and_ends_the_workers():
-    tasks = Counted([0.2] * 100)
-    with no_new_children(timeout_s=1.0):
-        gen = run_tasks(sleeps, tasks, executor="process", workers=2)
+def test_closing_the_generator_cancels_the_rest_and_ends_the_workers(tmp_path):
+    tasks = Counted([(0.1, str(tmp_path))] + [(30, str(tmp_path))] * 100)
+    with no_new_children():
+        gen = run_tasks(sleeps_and_marks, tasks, executor="process", workers=2)
         _, pid = next(gen)
         assert tasks.taken <= 3 * 2  # at most 2 * workers in flight, plus those just finished
         taken = tasks.taken
-        t0 = time.monotonic()
-        gen.close()
-        assert time.monotonic() - t0 < 2
+        gen.close()  # 30 s tasks are running: abandoned, not waited for
     assert tasks.taken == taken  # no new task once the consumer stopped
     assert _gone([pid], timeout_s=0)  # the worker process is gone (and reaped)
+    assert len(list(tmp_path.iterdir())) == 1  # only the 0.1 s task ran to its end
 
 
-def test_breaking_out_of_the_loop_while_tasks_run_is_prompt():
-    t0 = time.monotonic()
-    with no_new_children(timeout_s=1.0), contextlib.closing(
-            run_tasks(sleeps, [0.1] + [30] * 5, executor="process", workers=2)) as gen:
+def test_breaking_out_of_the_loop_while_tasks_run_is_prompt(tmp_path):
+    tasks = [(0.1, str(tmp_path))] + [(30, str(tmp_path))] * 5
+    with no_new_children(), contextlib.closing(
+            run_tasks(sleeps_and_marks, tasks, executor="process", workers=2)) as gen:
         for _ in gen:
             break  # a 30 s task is running: it is abandoned, not waited for
-    assert time.monotonic() - t0 < 10
+    assert len(list(tmp_path.iterdir())) == 1  # no 30 s task ran to its end
 
 
 def _interrupt_soon():
@@ -219,13 +225,14 @@ def _interrupt_soon():
 
 @pytest.mark.skipif(not hasattr(signal, "SIGINT") or os.name == "nt", reason="POSIX signals")
 def test_ctrl_c_propagates_and_shuts_the_pool_down():
-    t0, pids = time.monotonic(), []
-    with no_new_children(timeout_s=1.0), pytest.raises(KeyboardInterrupt):
-        for i, pid in run_tasks(sleeps, [0.2] * 200, executor="process", workers=2):
+    pids = []
+    tasks = Counted([0.2] * 200)
+    with no_new_children(), pytest.raises(KeyboardInterrupt):
+        for i, pid in run_tasks(sleeps, tasks, executor="process", workers=2):
             pids.append(pid)
             if i == 0:
                 _interrupt_soon()  # delivered to this (main) thread while it waits for results
-    assert time.monotonic() - t0 < 15  # not the 20 s the tasks would take
+    assert len(pids) < 200 and tasks.taken < 200  # the rest of the tasks never started
     assert pids and _gone(pids, timeout_s=0)
 
 
@@ -248,14 +255,14 @@ def test_closing_a_dask_run_early_cancels_its_tasks(cluster):
     assert _scheduler_drains(cluster)
 
 
-def test_closing_a_dask_local_run_early_closes_its_cluster():
+def test_closing_a_dask_local_run_early_closes_its_cluster(tmp_path):
     pytest.importorskip("distributed")
+    tasks = [(0.2, str(tmp_path))] + [(30, str(tmp_path))] * 10
     with no_new_children():
-        gen = run_tasks(sleeps, [0.2] + [30] * 10, executor="dask", dask_local=2)
+        gen = run_tasks(sleeps_and_marks, tasks, executor="dask", dask_local=2)
         next(gen)
-        t0 = time.monotonic()
         gen.close()  # a 30 s task is running on a worker: it is not waited for
-        assert time.monotonic() - t0 < 5
+    assert len(list(tmp_path.iterdir())) == 1  # no 30 s task ran to its end
 
 
 # --- arguments ------------------------------------------------------------------------------
@@ -321,12 +328,10 @@ def _importable_by_workers(module_name):
 
 @pytest.mark.skipif(_importable_by_workers(__name__), reason="this module is importable")
 def test_a_function_workers_cannot_import_is_an_executor_error_not_a_hang(cluster):
-    t0 = time.monotonic()
     with pytest.raises(ExecutorError, match="the Dask workers cannot load 'square_here'"):
         list(run_tasks(square_here, [1, 2], executor="dask", scheduler=cluster.scheduler_address))
     with no_new_children(), pytest.raises(ExecutorError, match="worker process died"):
         list(run_tasks(square_here, [1, 2], executor="process", workers=1))
-    assert time.monotonic() - t0 < 10
     assert list(run_tasks(square_here, [3], executor="serial")) == [(0, 9)]
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
 
@@ -154,3 +155,56 @@ def run_cli(argv, capsys):
         main(argv)
     out = capsys.readouterr()
     return exc.value.code, out.out, out.err
+
+
+@contextlib.contextmanager
+def scripted_plant_server(start, ticks: int, mode: str = "close"):
+    """A plant server on 127.0.0.1 that answers ``ticks`` TORQUEs, then fails as ``mode`` says.
+
+    ``start(hello)`` takes the client's HELLO (``protocol.Hello``) and returns
+    ``(substeps, q0, dq0, step)``, ``step(torque_frame)`` advancing a real plant one tick and
+    returning its ``(q, dq)`` (three values each, as on the wire). After the last answer the
+    server reads one more TORQUE, then: ``"close"`` closes the connection, ``"silent"`` says
+    nothing until the client hangs up, ``"garbage"`` sends a STATE for the wrong tick (then
+    waits for the hang-up). Yields ``(host, port)``; the 30 s socket timeouts only bound a
+    broken test.
+    """
+    import socket
+    import threading
+
+    from gonioflow.replay import protocol as proto
+    from gonioflow.replay.tcp import read_frame
+
+    lsock = socket.socket()
+    lsock.bind(("127.0.0.1", 0))
+    lsock.listen(1)
+    lsock.settimeout(30)
+    done = threading.Event()
+
+    def run():
+        conn, _ = lsock.accept()
+        with conn:
+            conn.settimeout(30)
+            substeps, q, dq, step = start(read_frame(conn, expect=proto.HELLO).hello)
+            conn.sendall(proto.pack_hello_ok(substeps, q, dq))
+            for k in range(1, ticks + 1):
+                f = read_frame(conn, expect=proto.TORQUE, tick=k)
+                q, dq = step(f)
+                conn.sendall(proto.pack_state(k, k * f.dt_s, q, dq))
+            read_frame(conn, expect=proto.TORQUE, tick=ticks + 1)
+            if mode == "garbage":  # a STATE for the wrong tick
+                conn.sendall(proto.pack_state(ticks + 7, 0.0, q, dq))
+            if mode in ("silent", "garbage"):  # wait (bounded) for the client to hang up
+                with contextlib.suppress(OSError):
+                    while conn.recv(64):
+                        pass
+        done.set()
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    try:
+        yield lsock.getsockname()
+    finally:
+        th.join(30)
+        lsock.close()
+    assert done.is_set(), "the scripted server did not finish"

@@ -14,12 +14,11 @@ import json
 import math
 import socket
 import struct
-import threading
-from contextlib import contextmanager
 
 import numpy as np
 import pytest
 from helpers import run_cli as run
+from helpers import scripted_plant_server
 from test_cli_fivebar_replay import SHIPPED, heel_ref  # noqa: F401  (the fixture)
 from test_protocol_tcp import server
 
@@ -231,41 +230,23 @@ def test_cli_trace_over_tcp_is_the_in_process_trace(heel_ref, tmp_path, capsys):
     assert da == db and db["verdict"]["status"] == "safe"
 
 
-@contextmanager
+def _fivebar_plant(h):
+    from gonioflow.replay.tcp import fivebar_model_from_params
+
+    plant = FiveBarPlant(fivebar_model_from_params(h.params), h.q0[:2], h.dq0[:2],
+                         ts_s=h.ts_s, substeps=h.substeps)
+
+    def step(f):
+        s = plant.step(f.tau[:2])
+        return (*s[:2], 0), (*s[2:], 0)
+
+    s = plant.state
+    return h.substeps, (*s[:2], 0), (*s[2:], 0), step
+
+
 def dying_server(ticks: int):
     """A plant server that answers ``ticks`` TORQUEs with a real FiveBarPlant, then closes."""
-    lsock = socket.socket()
-    lsock.bind(("127.0.0.1", 0))
-    lsock.listen(1)
-    lsock.settimeout(30)
-    done = threading.Event()
-
-    def serve_then_die():
-        conn, _ = lsock.accept()
-        with conn:
-            conn.settimeout(30)
-            h = read_frame(conn, expect=proto.HELLO).hello
-            from gonioflow.replay.tcp import fivebar_model_from_params
-
-            plant = FiveBarPlant(fivebar_model_from_params(h.params), h.q0[:2], h.dq0[:2],
-                                 ts_s=h.ts_s, substeps=h.substeps)
-            s = plant.state
-            conn.sendall(proto.pack_hello_ok(h.substeps, (*s[:2], 0), (*s[2:], 0)))
-            for k in range(1, ticks + 1):
-                f = read_frame(conn, expect=proto.TORQUE, tick=k)
-                s = plant.step(f.tau[:2])
-                conn.sendall(proto.pack_state(k, k * f.dt_s, (*s[:2], 0), (*s[2:], 0)))
-            read_frame(conn, expect=proto.TORQUE, tick=ticks + 1)
-        done.set()
-
-    th = threading.Thread(target=serve_then_die, daemon=True)
-    th.start()
-    try:
-        yield lsock.getsockname()
-    finally:
-        th.join(30)
-        lsock.close()
-    assert done.is_set(), "the scripted server did not finish"
+    return scripted_plant_server(_fivebar_plant, ticks, "close")
 
 
 def test_cli_a_server_lost_mid_run_leaves_an_aborted_record(heel_ref, tmp_path,  # noqa: F811

@@ -9,63 +9,28 @@ in-process replay of the same reference, to the bit.
 from __future__ import annotations
 
 import json
-import socket
-import threading
-from contextlib import contextmanager
 
 import numpy as np
 import pytest
-from helpers import heel_slide_reference_csv
+from helpers import heel_slide_reference_csv, scripted_plant_server
 from helpers import run_cli as _run
 from test_protocol_tcp import LOOSE, _reference
 from test_realtime import SteppedClock
 
 from gonioflow.replay import SimPlant, Supervisor, replay
-from gonioflow.replay import protocol as proto
-from gonioflow.replay.tcp import TcpPlant, read_frame
+from gonioflow.replay.tcp import TcpPlant
 from gonioflow.sim import ComputedTorqueController, NukawaModel
 
 
-@contextmanager
+def _sim_plant(h):
+    plant = SimPlant(NukawaModel(**h.params), substeps=h.substeps or None)
+    q, dq = plant.reset(h.q0, h.dq0)
+    return plant.substeps(h.ts_s), q, dq, lambda f: plant.advance(f.tau, f.dt_s)
+
+
 def dying_server(mode: str, ticks: int):
-    """A plant server that answers ``ticks`` TORQUEs, then fails as ``mode`` says."""
-    lsock = socket.socket()
-    lsock.bind(("127.0.0.1", 0))
-    lsock.listen(1)
-    lsock.settimeout(30)
-    done = threading.Event()
-
-    def run():
-        conn, _ = lsock.accept()
-        with conn:
-            conn.settimeout(30)
-            h = read_frame(conn, expect=proto.HELLO).hello
-            plant = SimPlant(NukawaModel(**h.params), substeps=h.substeps or None)
-            q, dq = plant.reset(h.q0, h.dq0)
-            conn.sendall(proto.pack_hello_ok(plant.substeps(h.ts_s), q, dq))
-            for k in range(1, ticks + 1):
-                f = read_frame(conn, expect=proto.TORQUE, tick=k)
-                q, dq = plant.advance(f.tau, f.dt_s)
-                conn.sendall(proto.pack_state(k, k * f.dt_s, q, dq))
-            read_frame(conn, expect=proto.TORQUE, tick=ticks + 1)
-            if mode == "garbage":  # a STATE for the wrong tick
-                conn.sendall(proto.pack_state(ticks + 7, 0.0, q, dq))
-            if mode in ("silent", "garbage"):  # wait (bounded) for the client to hang up
-                try:
-                    while conn.recv(64):
-                        pass
-                except OSError:
-                    pass
-        done.set()
-
-    th = threading.Thread(target=run, daemon=True)
-    th.start()
-    try:
-        yield lsock.getsockname()
-    finally:
-        th.join(30)
-        lsock.close()
-    assert done.is_set(), "the scripted server did not finish"
+    """A plant server with a real SimPlant for ``ticks`` TORQUEs, then failing as ``mode`` says."""
+    return scripted_plant_server(_sim_plant, ticks, mode)
 
 
 MODES = [("close", "connection lost", "closed the connection"),

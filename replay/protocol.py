@@ -19,7 +19,9 @@ Every frame is ``u32 length`` (the bytes that follow it) then a 12-byte header `
 u8 version, u16 reserved (0), u64 tick`` then the type's payload, whose size is fixed (the
 HELLO's by its device kind). The byte layouts and the bounds a HELLO must keep
 (:func:`check_hello`) are in ``docs/replay.md`` ("TCP protocol"). The functions here are
-pure: they pack frames to bytes and unpack bytes to frames, refusing
+pure: they pack frames to bytes (or into a buffer the caller keeps: the per-tick
+:func:`pack_torque_into`, :func:`pack_state_into`) and unpack bytes to frames (or take a
+tick's numbers straight from a buffer: :func:`tick_values`), refusing
 (:class:`ProtocolError`) a wrong version, type, length, reserved field, tick, a non-finite
 number or a HELLO out of bounds.
 
@@ -41,6 +43,20 @@ from dataclasses import dataclass, field
 
 from gonioflow.errors import GonioflowError
 from gonioflow.robot import ROBOT_TS_S
+
+__all__ = ["BYE", "DEVICE_FIELDS", "DEVICE_FIVEBAR", "DEVICE_NAMES", "DEVICE_NUKAWA",
+           "DEVICE_PARAMS", "ERROR", "ERROR_NAMES", "E_BUSY", "E_DEADLINE", "E_INTERNAL",
+           "E_MALFORMED", "E_MODEL", "E_PLANT", "E_SEQUENCE", "E_TICK", "E_TORQUE",
+           "E_VERSION", "FIVEBAR_FIELDS", "FIVEBAR_SIZES", "G_RANGE", "HEADER", "HELLO",
+           "HELLO_COMMON", "HELLO_OK", "KNEE_FREE", "LENGTH", "LENGTH_RANGE_M",
+           "MAX_ABS_DQ0_RAD_S", "MAX_ABS_Q0_RAD", "MAX_ABS_X_M", "MAX_CENTROID_M",
+           "MAX_FRAME_BYTES", "MAX_INERTIA_KGM2", "MAX_KFR", "MAX_MASS_KG", "MAX_SUBSTEPS",
+           "MAX_TORQUE_LIMIT_NM", "MIN_SINGULAR_RANGE_DEG", "NUKAWA_FIELDS", "PAYLOADS",
+           "STATE", "STATE_FRAME", "TORQUE", "TORQUE_FRAME", "TS_RANGE_S", "TYPE_NAMES",
+           "VERSION", "Frame", "Hello", "ProtocolError", "check_hello", "fivebar_params",
+           "frame_length", "frame_length_from", "nukawa_params", "pack_bye", "pack_error",
+           "pack_hello", "pack_hello_ok", "pack_state", "pack_state_into", "pack_torque",
+           "pack_torque_into", "tick_values", "unpack_frame"]
 
 #: Version 2: the HELLO carries the device kind and the whole plant (version 1 carried a
 #: model kind and a subject's height, mass and sex).
@@ -119,6 +135,21 @@ PAYLOADS = {
 _SIZES = [HELLO_COMMON.size + d.size for d in DEVICE_PARAMS.values()] + [
     v.size for v in PAYLOADS.values() if v is not None]
 MAX_FRAME_BYTES = LENGTH.size + HEADER.size + max(_SIZES)  # anything longer is refused
+
+
+def _whole(ftype: int) -> struct.Struct:
+    """One layout for a whole frame of ``ftype``: length prefix, header, payload."""
+    return struct.Struct(LENGTH.format + HEADER.format[1:] + PAYLOADS[ftype].format[1:])
+
+
+#: The per-tick frames whole, each in one layout (length prefix, header, payload: the same
+#: bytes as :func:`pack_torque` and :func:`pack_state`): what :func:`pack_torque_into` and
+#: :func:`pack_state_into` write into a buffer the caller keeps, and :func:`tick_values`
+#: reads in one call. 48 and 72 bytes.
+TORQUE_FRAME = _whole(TORQUE)
+STATE_FRAME = _whole(STATE)
+_TICK_FRAMES = {TORQUE: TORQUE_FRAME, STATE: STATE_FRAME}
+_TICK_END = 2**64  # ticks are u64
 
 
 class ProtocolError(GonioflowError, ValueError):
@@ -264,7 +295,7 @@ def _frame(ftype: int, tick: int, payload: bytes) -> bytes:
 
 
 def _tick(tick: int) -> int:
-    if not isinstance(tick, int) or isinstance(tick, bool) or not 0 <= tick < 2**64:
+    if not isinstance(tick, int) or isinstance(tick, bool) or not 0 <= tick < _TICK_END:
         raise ProtocolError(f"tick must be a whole number in [0, 2**64), got {tick!r}")
     return tick
 
@@ -480,6 +511,73 @@ def pack_bye(tick: int = 0) -> bytes:
     return _frame(BYE, _tick(tick), b"")
 
 
+def pack_torque_into(buf: bytearray | memoryview, tick: int, tau, dt_s: float) -> int:
+    """:func:`pack_torque` written at the start of ``buf``; the frame's size in bytes (48).
+
+    The same bytes and the same refusals as :func:`pack_torque`: three Python floats in a
+    list or tuple, a float ``dt_s`` and an int tick, all finite, are packed straight into
+    ``buf`` (:data:`TORQUE_FRAME`, one call, no bytes object: the client's per-tick path);
+    anything else goes through :func:`pack_torque` and is copied in.
+
+    Examples
+    --------
+    >>> buf = bytearray(TORQUE_FRAME.size)
+    >>> pack_torque_into(buf, 7, [1.0, -2.0, 0.5], 0.02)
+    48
+    >>> bytes(buf) == pack_torque(7, (1.0, -2.0, 0.5), 0.02)
+    True
+    >>> pack_torque_into(buf, 8, [float("nan"), 0.0, 0.0], 0.02)
+    Traceback (most recent call last):
+    ...
+    gonioflow.replay.protocol.ProtocolError: tau must be finite, got [nan, 0.0, 0.0]
+    """
+    if (type(tau) is list or type(tau) is tuple) and len(tau) == 3:
+        t1, t2, t3 = tau
+        if (type(t1) is float and type(t2) is float and type(t3) is float
+                and type(dt_s) is float and type(tick) is int and 0 <= tick < _TICK_END):
+            x = t1 + t2 + t3 + dt_s
+            if x - x == 0.0:  # all finite (with an inf or a NaN, or if the sum overflows: not)
+                TORQUE_FRAME.pack_into(buf, 0, TORQUE_FRAME.size - LENGTH.size, TORQUE,
+                                       VERSION, 0, tick, t1, t2, t3, dt_s)
+                return TORQUE_FRAME.size
+    data = pack_torque(tick, tau, dt_s)
+    buf[:len(data)] = data
+    return len(data)
+
+
+def pack_state_into(buf: bytearray | memoryview, tick: int, time_s: float, q,
+                    dq) -> int:
+    """:func:`pack_state` written at the start of ``buf``; the frame's size in bytes (72).
+
+    The same bytes and the same refusals as :func:`pack_state`; Python floats (``q`` and
+    ``dq`` lists or tuples of three) are packed straight into ``buf`` (:data:`STATE_FRAME`:
+    the server's per-tick path), anything else through :func:`pack_state`.
+
+    Examples
+    --------
+    >>> buf = bytearray(STATE_FRAME.size)
+    >>> pack_state_into(buf, 3, 0.06, (1.0, 2.0, 3.0), (4.0, 5.0, 6.0))
+    72
+    >>> bytes(buf) == pack_state(3, 0.06, (1, 2, 3), (4, 5, 6))
+    True
+    """
+    if ((type(q) is tuple or type(q) is list) and (type(dq) is tuple or type(dq) is list)
+            and len(q) == 3 and len(dq) == 3 and type(time_s) is float
+            and type(tick) is int and 0 <= tick < _TICK_END):
+        q1, q2, q3 = q
+        d1, d2, d3 = dq
+        if (type(q1) is float and type(q2) is float and type(q3) is float
+                and type(d1) is float and type(d2) is float and type(d3) is float):
+            x = time_s + q1 + q2 + q3 + d1 + d2 + d3
+            if x - x == 0.0:  # all finite
+                STATE_FRAME.pack_into(buf, 0, STATE_FRAME.size - LENGTH.size, STATE, VERSION,
+                                      0, tick, time_s, q1, q2, q3, d1, d2, d3)
+                return STATE_FRAME.size
+    data = pack_state(tick, time_s, q, dq)
+    buf[:len(data)] = data
+    return len(data)
+
+
 def frame_length(prefix: bytes) -> int:
     """The body length a 4-byte prefix announces; refused if no frame can be that long.
 
@@ -499,6 +597,51 @@ def frame_length(prefix: bytes) -> int:
         raise ProtocolError(f"frame of {n} bytes: frames are {HEADER.size} to "
                             f"{MAX_FRAME_BYTES - LENGTH.size} bytes after the length prefix")
     return n
+
+
+def frame_length_from(data: bytes | bytearray | memoryview, offset: int = 0) -> int:
+    """:func:`frame_length` of the 4-byte prefix at ``data[offset:]`` (a buffer), not copied.
+
+    Examples
+    --------
+    >>> frame_length_from(b"xx" + pack_bye(), 2)
+    12
+    """
+    (n,) = LENGTH.unpack_from(data, offset)
+    if HEADER.size <= n <= MAX_FRAME_BYTES - LENGTH.size:
+        return n
+    return frame_length(bytes(data[offset:offset + LENGTH.size]))  # refused, with its reason
+
+
+def tick_values(data: bytes | bytearray | memoryview, offset: int, n: int, ftype: int,
+                tick: int | None = None) -> tuple | None:
+    """A valid TORQUE or STATE frame's fields straight from a buffer, or None.
+
+    ``data[offset:]`` holds a whole frame whose prefix announces ``n`` bytes
+    (:func:`frame_length_from`). If it is a frame :func:`unpack_frame` takes with
+    ``expect=ftype`` (and ``tick``, when given), its fields in :data:`TORQUE_FRAME` or
+    :data:`STATE_FRAME` order: ``(length, type, version, 0, tick, *numbers)``, from one
+    ``unpack_from`` (both sides' per-tick path: no copy, no :class:`Frame`). Otherwise
+    None: an ERROR, a BYE, a frame that breaks the protocol, or one whose finite numbers sum
+    past the largest float; the caller then gives the frame to :func:`unpack_frame`, which
+    returns it or says why it is refused.
+
+    Examples
+    --------
+    >>> data = pack_state(3, 0.06, (1, 2, 3), (4, 5, 6))
+    >>> tick_values(data, 0, frame_length_from(data), STATE, tick=3)[4:]
+    (3, 0.06, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
+    >>> tick_values(data, 0, frame_length_from(data), STATE, tick=4) is None
+    True
+    """
+    layout = _TICK_FRAMES[ftype]
+    if n != layout.size - LENGTH.size:
+        return None
+    v = layout.unpack_from(data, offset)
+    if v[1] != ftype or v[2] != VERSION or v[3] != 0 or (tick is not None and v[4] != tick):
+        return None
+    x = sum(v)  # the header's integers are finite: finite if the numbers are
+    return v if x - x == 0.0 else None
 
 
 def unpack_frame(data: bytes, *, expect: int | tuple[int, ...] | None = None,

@@ -15,7 +15,16 @@ reason (:class:`SessionEnd`); the server keeps serving.
 :func:`~gonioflow.replay.loop.replay` runs unchanged against a plant in another process;
 :class:`TcpFiveBarPlant` likewise has ``FiveBarPlant``'s ``start``/``step``.
 ``reset`` opens a session (connect, HELLO, HELLO_OK), ``advance`` is one TORQUE/STATE round
-trip, ``close`` says BYE. Every failure is a :class:`PlantConnectionError` with one clear
+trip, ``close`` says BYE.
+
+A tick costs each side one ``send`` and (a frame arriving whole) one ``recv_into``: the
+frame is packed into a buffer made once (:func:`~gonioflow.replay.protocol.pack_torque_into`,
+:func:`~gonioflow.replay.protocol.pack_state_into`), read into another
+(:class:`FrameReader`) and its numbers taken from there
+(:func:`~gonioflow.replay.protocol.tick_values`); the sockets are blocking with the kernel's
+own timeouts (:func:`kernel_timeouts`), so no poll precedes a call; the server steps the
+Nukawa plant with the compiled Runge-Kutta kernel. The bytes on the wire are the protocol's,
+unchanged. Every failure is a :class:`PlantConnectionError` with one clear
 line (nobody listening, no answer within ``timeout_s``, the peer's ERROR, a protocol breach,
 another protocol version) and a :attr:`~PlantConnectionError.reason`; a replay that loses
 its plant mid-run keeps what it has (:mod:`gonioflow.replay.abort`).
@@ -41,11 +50,15 @@ import logging
 import math
 import select
 import socket
+import struct
+import sys
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 from gonioflow.errors import GonioflowError
 from gonioflow.replay import protocol as proto
@@ -55,6 +68,13 @@ from gonioflow.robot import ROBOT_TS_S
 
 if TYPE_CHECKING:
     from gonioflow.sim.model import NukawaModel
+
+__all__ = ["END_BYE", "END_CLIENT_ERROR", "END_FRAME_DEADLINE", "END_HANDSHAKE_DEADLINE",
+           "END_INTERNAL", "END_LEFT", "END_MODEL", "END_PLANT", "END_PROTOCOL",
+           "END_STOPPING", "END_TORQUE", "HANDSHAKE_TIMEOUT_S", "IDLE_TIMEOUT_S", "POLL_S",
+           "RECV_BUFFER_BYTES", "TS_TOLERANCE", "FrameReader", "PlantConnectionError",
+           "SessionEnd", "TcpFiveBarPlant", "TcpPlant", "fivebar_model_from_params",
+           "is_loopback", "kernel_timeouts", "read_frame", "serve"]
 
 log = logging.getLogger(__name__)
 
@@ -117,6 +137,122 @@ def read_frame(sock: socket.socket, **checks) -> proto.Frame:
     head = _recv_exact(sock, proto.LENGTH.size)
     n = proto.frame_length(head)
     return proto.unpack_frame(head + _recv_exact(sock, n), **checks)
+
+
+#: The bytes a :class:`FrameReader` holds: one recv takes whatever has arrived, up to this.
+RECV_BUFFER_BYTES = 4096
+
+
+class FrameReader:
+    """Whole frames from one socket, read into one buffer allocated once and reused.
+
+    :meth:`fill` is one ``recv_into`` after what the buffer holds (into :attr:`buffer`
+    itself when it holds nothing, as between ticks: no new object); :meth:`next` gives the
+    offset and length of the next whole frame in :attr:`buffer`, or None while it is not all
+    in. A frame split over many TCP segments is put together; frames that arrive together are
+    given one by one; a length prefix no frame can have is refused
+    (:class:`~gonioflow.replay.protocol.ProtocolError`) as soon as its 4 bytes are in,
+    before any of its body is waited for. A frame stays in :attr:`buffer` until the next
+    :meth:`fill`.
+
+    Examples
+    --------
+    >>> a, b = socket.socketpair()
+    >>> a.sendall(proto.pack_bye(1) + proto.pack_bye(2)[:5])
+    >>> r = FrameReader(b)
+    >>> r.fill(), r.next(), r.next()
+    (21, (0, 12), None)
+    >>> a.sendall(proto.pack_bye(2)[5:])
+    >>> r.fill(), r.next(), proto.unpack_frame(r.frame_bytes(16, 12)).tick
+    (11, (16, 12), 2)
+    >>> a.close(); b.close()
+    """
+
+    def __init__(self, sock: socket.socket | None = None,
+                 size: int = RECV_BUFFER_BYTES) -> None:
+        if size < proto.MAX_FRAME_BYTES:
+            raise ValueError(f"a frame reader needs at least {proto.MAX_FRAME_BYTES} bytes")
+        self.buffer = bytearray(size)
+        self.view = memoryview(self.buffer)
+        self.attach(sock)
+
+    def attach(self, sock: socket.socket | None) -> None:
+        """Read from ``sock`` from now on, the buffer emptied (a new connection)."""
+        self.sock = sock
+        self.start = self.end = 0
+
+    def next(self) -> tuple[int, int] | None:
+        """``(offset, n)`` of the next whole frame in :attr:`buffer` (``n`` after the prefix).
+
+        None if it is not all in yet; :class:`~gonioflow.replay.protocol.ProtocolError` if
+        its length prefix is out of bounds.
+        """
+        at = self.start
+        have = self.end - at
+        if have < 4:
+            return None
+        n = proto.frame_length_from(self.buffer, at)
+        if have < 4 + n:
+            return None
+        self.start = at + 4 + n
+        return at, n
+
+    def fill(self) -> int:
+        """One ``recv_into``: the bytes read; :class:`EOFError` if the peer has closed.
+
+        Whatever the socket's ``recv_into`` raises (a timeout) goes through.
+        """
+        start, end = self.start, self.end
+        if start == end:  # nothing kept: read into the buffer itself, from its start
+            self.start = self.end = end = 0
+            got = self.sock.recv_into(self.buffer)
+        else:
+            if len(self.buffer) - end < proto.MAX_FRAME_BYTES:  # make room: the rest to the front
+                rest = bytes(self.view[start:end])
+                end = len(rest)
+                self.buffer[:end] = rest
+                self.start, self.end = 0, end
+            got = self.sock.recv_into(self.view[end:])
+        if not got:
+            raise EOFError(f"the peer closed the connection ({self.end - self.start} bytes of a "
+                           "frame read)")
+        self.end = end + got
+        return got
+
+    def frame_bytes(self, at: int, n: int) -> bytes:
+        """The frame at ``at`` (from :meth:`next`) as bytes, to unpack it whole."""
+        return bytes(self.view[at:at + 4 + n])
+
+
+def kernel_timeouts(sock: socket.socket, recv_s: float, send_s: float) -> bool:
+    """Make ``sock`` blocking with the kernel's own receive and send timeouts, if it has them.
+
+    Then each ``recv_into`` and ``send`` is one system call that waits at most ``recv_s`` or
+    ``send_s`` and raises :class:`BlockingIOError` when that passes (a socket with a Python
+    timeout polls before every call instead: two system calls). False, and ``sock`` left as
+    it was, where the kernel's timeouts are not used (Windows).
+
+    Examples
+    --------
+    >>> a, b = socket.socketpair()
+    >>> ok = kernel_timeouts(b, 0.01, 1.0)
+    >>> try:
+    ...     b.recv(1)
+    ... except BlockingIOError:
+    ...     print("nothing within 0.01 s")
+    nothing within 0.01 s
+    >>> a.close(); b.close()
+    """
+    if sys.platform == "win32":  # pragma: no cover (its option takes milliseconds, not a timeval)
+        return False
+    try:
+        for option, value in ((socket.SO_RCVTIMEO, recv_s), (socket.SO_SNDTIMEO, send_s)):
+            whole, micro = divmod(max(round(value * 1e6), 1), 1_000_000)  # 0 0: forever
+            sock.setsockopt(socket.SOL_SOCKET, option, struct.pack("@ll", whole, micro))
+    except (OSError, OverflowError, struct.error):  # pragma: no cover
+        return False
+    sock.settimeout(None)
+    return True
 
 
 HANDSHAKE_TIMEOUT_S = 5.0  # from accept to a complete HELLO
@@ -229,6 +365,8 @@ def serve(host: str = "127.0.0.1", port: int = 0, *, max_sessions: int | None = 
                         ("handshake_timeout_s", handshake_timeout_s)):
         if not (math.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be a finite number > 0 s, got {value!r}")
+    if "nukawa" in served:  # its compiled step loaded (or compiled) before anyone connects
+        _ServedNukawa.warm_up()
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     with socket.socket(family, socket.SOCK_STREAM) as lsock:
         lsock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -247,7 +385,8 @@ def serve(host: str = "127.0.0.1", port: int = 0, *, max_sessions: int | None = 
                 continue
             conn, peer = lsock.accept()
             with conn:
-                link = _Link(conn, lsock, stop, clock, idle_timeout_s)
+                link = _Link(conn, lsock, stop, clock, idle_timeout_s,
+                             min(POLL_S, idle_timeout_s, handshake_timeout_s))
                 end = _session(link, _peer(peer), idle_timeout_s, handshake_timeout_s,
                                served)
             log.log(logging.INFO if end.reason == END_BYE else logging.WARNING, "%s", end)
@@ -264,12 +403,28 @@ def _peer(addr) -> str:
 
 
 class _Link:
-    """A session's connection: whole frames by a deadline, other clients refused meanwhile."""
+    """A session's connection: whole frames by a deadline, other clients refused meanwhile.
 
-    def __init__(self, conn, lsock, stop, clock, send_timeout_s: float) -> None:
+    One buffer each way for the whole session (:class:`FrameReader` in, :attr:`out` for the
+    STATE frames). Between ticks the next frame is waited for by one blocking ``recv_into``
+    that the kernel ends after ``wait_s`` (at most :data:`POLL_S` and either deadline):
+    with a client that answers at once a tick is one ``recv_into`` and one ``send``. Only
+    when nothing whole has come by then does it fall back to ``select`` on the connection
+    and the listening socket until the deadline (a client that connects meanwhile is refused
+    at once, ``stop`` is seen). Waiting clients are also refused every :data:`POLL_S` while
+    a session runs fast.
+    """
+
+    def __init__(self, conn, lsock, stop, clock, send_timeout_s: float, wait_s: float) -> None:
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        conn.settimeout(send_timeout_s)  # a client that does not read cannot block a send
+        # a client that does not read cannot block a send: the send times out
+        self.blocking = kernel_timeouts(conn, wait_s, send_timeout_s)
+        if not self.blocking:  # pragma: no cover (no kernel timeouts: a Python timeout)
+            conn.settimeout(send_timeout_s)
         self.conn, self.lsock, self.stop, self.clock = conn, lsock, stop, clock
+        self.frames = FrameReader(conn)
+        self.out = bytearray(proto.STATE_FRAME.size)
+        self.next_busy = -math.inf  # when to look at the listening socket next
 
     def _gone(self) -> bool:
         """Whether this session's client has closed (a FIN waiting to be read)."""
@@ -293,15 +448,33 @@ class _Link:
                         "try again later")
             log.info("plant client %s refused: busy", _peer(addr))
 
-    def read_frame(self, deadline: float, **checks) -> proto.Frame:
-        """The next whole frame; :class:`_DeadlineError` if not complete by ``deadline``."""
-        head = self._exact(proto.LENGTH.size, deadline)
-        n = proto.frame_length(head)  # an oversized frame is refused before its body
-        return proto.unpack_frame(head + self._exact(n, deadline), **checks)
+    def frame(self, timeout_s: float) -> tuple[int, int]:
+        """The next whole frame, ``(offset, n)`` in :attr:`frames`; by ``timeout_s`` from now.
 
-    def _exact(self, n: int, deadline: float) -> bytes:
-        buf = bytearray()
-        while len(buf) < n:
+        :class:`_DeadlineError` if it is not complete by then, :class:`_StoppingError` if
+        the server is told to stop meanwhile.
+        """
+        if self.stop is not None and self.stop.is_set():
+            raise _StoppingError
+        now = self.clock()
+        deadline = now + timeout_s
+        if now >= self.next_busy:
+            self.next_busy = now + POLL_S
+            self.busy()
+        frames = self.frames
+        got = frames.next()
+        if got is not None:
+            return got
+        if self.blocking:
+            try:
+                frames.fill()  # the kernel ends the wait after wait_s
+            except (BlockingIOError, TimeoutError):
+                pass
+            else:
+                got = frames.next()
+                if got is not None:
+                    return got
+        while True:
             if self.stop is not None and self.stop.is_set():
                 raise _StoppingError
             left = deadline - self.clock()
@@ -309,19 +482,27 @@ class _Link:
                 raise _DeadlineError
             readable, _, _ = select.select([self.conn, self.lsock], [], [], min(left, POLL_S))
             if self.conn in readable:  # first: a client that left frees the server for the next
-                chunk = self.conn.recv(n - len(buf))
-                if not chunk:
-                    raise EOFError(f"the client closed the connection ({len(buf)} of {n} "
-                                   "bytes of a frame read)")
-                buf += chunk
+                try:
+                    frames.fill()
+                except (BlockingIOError, TimeoutError):  # readable, then nothing after all
+                    pass
+                got = frames.next()
             if self.lsock in readable:
                 self.busy()
-        return bytes(buf)
+            if got is not None:
+                return got
 
-    def send(self, data: bytes) -> None:
-        """Send a frame (within the socket's timeout), then refuse anyone waiting."""
-        self.conn.sendall(data)
-        self.busy()
+    def read_frame(self, timeout_s: float, **checks) -> proto.Frame:
+        """The next whole frame, unpacked and checked (``checks``: ``expect``, ``tick``)."""
+        at, n = self.frame(timeout_s)
+        return proto.unpack_frame(self.frames.frame_bytes(at, n), **checks)
+
+    def send(self, data) -> None:
+        """Send a frame, one ``send`` (within the send timeout: else :class:`TimeoutError`)."""
+        try:
+            self.conn.sendall(data)
+        except BlockingIOError:  # the kernel's send timeout: the client does not read
+            raise TimeoutError from None
 
 
 def _refuse(conn: socket.socket, code: int, reason: str, tick: int = 0) -> None:
@@ -343,7 +524,7 @@ def _session(link: _Link, peer: str, idle_timeout_s: float, handshake_timeout_s:
         return SessionEnd(peer, reason, message, tick, hello_seen)
 
     try:
-        f = link.read_frame(link.clock() + handshake_timeout_s, expect=proto.HELLO, tick=0)
+        f = link.read_frame(handshake_timeout_s, expect=proto.HELLO, tick=0)
         if f.type == proto.ERROR:
             return end(END_CLIENT_ERROR, f"{proto.ERROR_NAMES.get(f.code, f.code)}: {f.reason}")
         hello_seen = True
@@ -358,44 +539,54 @@ def _session(link: _Link, peer: str, idle_timeout_s: float, handshake_timeout_s:
             q, dq = plant.reset(f.hello.q0, f.hello.dq0)
         except _PlantStateError as exc:
             return end(END_PLANT, str(exc), proto.E_PLANT)
-        limits = plant.torque_limits_nm
+        l1, l2, l3 = plant.torque_limits_nm
         link.send(proto.pack_hello_ok(n, q, dq, 0.0))
         t = 0.0
-        while True:
+        frames, out, advance = link.frames, link.out, plant.advance_floats
+        while True:  # one tick: a TORQUE in, a STATE out, through the session's two buffers
             try:
-                f = link.read_frame(link.clock() + idle_timeout_s,
-                                    expect=(proto.TORQUE, proto.BYE))
+                at, size = link.frame(idle_timeout_s)
             except _DeadlineError:
                 return end(END_FRAME_DEADLINE, f"no complete frame within {idle_timeout_s:g} "
                            f"s after tick {tick}", proto.E_DEADLINE)
-            if f.type == proto.BYE:
-                link.conn.sendall(proto.pack_bye(tick))
-                return end(END_BYE)
-            if f.type == proto.ERROR:
-                return end(END_CLIENT_ERROR,
-                           f"{proto.ERROR_NAMES.get(f.code, f.code)}: {f.reason}")
-            if f.tick != tick + 1:
-                raise proto.ProtocolError(f"TORQUE for tick {f.tick}, expected tick {tick + 1}",
+            v = proto.tick_values(frames.buffer, at, size, proto.TORQUE)
+            if v is not None:
+                k, t1, t2, t3, dt = v[4], v[5], v[6], v[7], v[8]
+            else:  # not a plain TORQUE: BYE, ERROR, or refused with its reason
+                f = proto.unpack_frame(frames.frame_bytes(at, size),
+                                       expect=(proto.TORQUE, proto.BYE))
+                if f.type == proto.BYE:
+                    link.send(proto.pack_bye(tick))
+                    return end(END_BYE)
+                if f.type == proto.ERROR:
+                    return end(END_CLIENT_ERROR,
+                               f"{proto.ERROR_NAMES.get(f.code, f.code)}: {f.reason}")
+                k, (t1, t2, t3), dt = f.tick, f.tau, f.dt_s
+            if k != tick + 1:
+                raise proto.ProtocolError(f"TORQUE for tick {k}, expected tick {tick + 1}",
                                           proto.E_TICK)
-            if not math.isclose(f.dt_s, ts, rel_tol=TS_TOLERANCE, abs_tol=0.0):
-                raise proto.ProtocolError(f"TORQUE dt {f.dt_s!r} s is not the HELLO's Ts "
+            if dt != ts and not math.isclose(dt, ts, rel_tol=TS_TOLERANCE, abs_tol=0.0):
+                raise proto.ProtocolError(f"TORQUE dt {dt!r} s is not the HELLO's Ts "
                                           f"{ts!r} s")
-            for j, (v, lim) in enumerate(zip(f.tau, limits, strict=True)):
-                if abs(v) > lim:
-                    return end(END_TORQUE, f"TORQUE tick {f.tick}: tau{j + 1} = {v:g} N m "
-                               f"beyond the motor limit {lim:g} N m", proto.E_TORQUE)
-            tick = f.tick
+            if abs(t1) > l1 or abs(t2) > l2 or abs(t3) > l3:
+                j = 0 if abs(t1) > l1 else 1 if abs(t2) > l2 else 2
+                v, lim = (t1, t2, t3)[j], (l1, l2, l3)[j]
+                return end(END_TORQUE, f"TORQUE tick {k}: tau{j + 1} = {v:g} N m "
+                           f"beyond the motor limit {lim:g} N m", proto.E_TORQUE)
+            tick = k
             try:
-                s = plant.advance_floats(*f.tau, f.dt_s)
+                s = advance(t1, t2, t3, dt)
             except _PlantStateError as exc:
                 return end(END_PLANT, f"tick {tick}: {exc}", proto.E_PLANT)
             except (ArithmeticError, ValueError):
                 s = (math.nan,)
-            if not all(math.isfinite(v) for v in s):
+            x = sum(s)
+            if x - x != 0.0 and not all(math.isfinite(v) for v in s):
                 return end(END_PLANT, f"the plant's state is not finite after tick {tick} "
                            "(the integration diverged)", proto.E_PLANT)
-            t += f.dt_s
-            link.send(proto.pack_state(tick, t, s[:3], s[3:]))
+            t += dt
+            proto.pack_state_into(out, tick, t, s[:3], s[3:])
+            link.send(out)
     except _DeadlineError:
         return end(END_HANDSHAKE_DEADLINE, f"no complete HELLO within "
                    f"{handshake_timeout_s:g} s of connecting", proto.E_DEADLINE)
@@ -421,17 +612,40 @@ class _PlantStateError(Exception):
 
 
 class _ServedNukawa:
-    """The Nukawa robot as the server holds it (a :class:`SimPlant`)."""
+    """The Nukawa robot as the server holds it: a :class:`SimPlant`, stepped compiled.
+
+    Each tick is :func:`gonioflow.sim.jit.advance`, the plant's Runge-Kutta step compiled
+    (bit for bit :meth:`SimPlant.advance_floats`, the same steps per tick), on the state
+    kept here; the session has already refused a torque that is not finite.
+    """
 
     def __init__(self, plant: SimPlant) -> None:
+        from gonioflow.sim import jit
+
         self.plant = plant
         self.torque_limits_nm = plant.model.torque_limits_nm
+        self._constants = np.array(plant.model.kernel_constants)
+        self._step = jit.advance
+        self._s = (0.0,) * 6
+
+    @staticmethod
+    def warm_up() -> None:
+        """Load the compiled step from numba's cache (compile it the first time, ~1 s)."""
+        from gonioflow.sim import jit
+        from gonioflow.sim.model import NukawaModel
+
+        jit.advance(np.array(NukawaModel.table1().kernel_constants), *(0.0,) * 9, 0.005, 1)
 
     def reset(self, q0, dq0):
-        return self.plant.reset(q0, dq0)
+        q, dq = self.plant.reset(q0, dq0)
+        self._s = (*q, *dq)
+        return q, dq
 
     def advance_floats(self, t1, t2, t3, dt_s):
-        return self.plant.advance_floats(t1, t2, t3, dt_s)
+        n = self.plant.substeps(dt_s)
+        q1, q2, q3, d1, d2, d3 = self._s
+        self._s = s = self._step(self._constants, q1, q2, q3, d1, d2, d3, t1, t2, t3, dt_s / n, n)
+        return s
 
 
 class _ServedFiveBar:
@@ -555,16 +769,24 @@ class TcpPlant:
         self.host, self.port, self.timeout_s, self.ts_s = host, int(port), timeout_s, ts_s
         self.model = model
         n = SimPlant(model, substeps=substeps).substeps(ts_s)  # as the in-process plant
-        self._spec = dict(device="nukawa", params=proto.nukawa_params(model), ts_s=ts_s,
-                          substeps=n)
+        self._setup(dict(device="nukawa", params=proto.nukawa_params(model), ts_s=ts_s,
+                         substeps=n), "plant")
+
+    def _setup(self, spec: dict, what: str) -> None:
+        """The HELLO's fields (checked now), and the session's state and buffers, made once."""
         try:
-            proto.pack_hello(**self._spec)
+            proto.pack_hello(**spec)
         except proto.ProtocolError as exc:
-            raise ValueError(f"the plant server cannot take this plant: {exc}") from None
+            raise ValueError(f"the plant server cannot take this {what}: {exc}") from None
+        self._spec = spec
         self._sock: socket.socket | None = None
         self._tick = 0
         self._substeps: int | None = None
         self.round_trip_s: list[float] = []
+        #: The buffers every tick reuses: the TORQUE frame is packed into :attr:`send_buffer`,
+        #: the STATE read into :attr:`reader`'s (one of each per plant, for all its sessions).
+        self.send_buffer = bytearray(proto.TORQUE_FRAME.size)
+        self.reader = FrameReader()
 
     @property
     def address(self) -> str:
@@ -595,10 +817,15 @@ class TcpPlant:
         self._drop()
         return PlantConnectionError(f"plant server at {self.address}: {what}", reason)
 
-    def _read(self, **checks) -> proto.Frame:
+    def _next(self) -> tuple[int, int]:
+        """The next whole frame from the server: ``(offset, n)`` in :attr:`reader`."""
+        reader = self.reader
         try:
-            f = read_frame(self._sock, **checks)
-        except TimeoutError:
+            got = reader.next()
+            while got is None:
+                reader.fill()  # one recv_into, within timeout_s (the kernel's timeout)
+                got = reader.next()
+        except (TimeoutError, BlockingIOError):
             raise self._fail(f"no answer within {self.timeout_s:g} s", NO_ANSWER) from None
         except EOFError:
             raise self._fail("closed the connection", CONNECTION_LOST) from None
@@ -606,19 +833,34 @@ class TcpPlant:
             raise self._fail(f"connection lost ({exc.strerror or exc})",
                              CONNECTION_LOST) from None
         except proto.ProtocolError as exc:
-            if exc.code == proto.E_VERSION:
-                raise self._fail(f"speaks another protocol version ({exc}); this client "
-                                 f"speaks version {proto.VERSION}", PROTOCOL_ERROR) from None
-            raise self._fail(f"protocol error: {exc}", PROTOCOL_ERROR) from None
+            raise self._breach(exc) from None
+        return got
+
+    def _breach(self, exc: proto.ProtocolError) -> PlantConnectionError:
+        if exc.code == proto.E_VERSION:
+            return self._fail(f"speaks another protocol version ({exc}); this client "
+                              f"speaks version {proto.VERSION}", PROTOCOL_ERROR)
+        return self._fail(f"protocol error: {exc}", PROTOCOL_ERROR)
+
+    def _read(self, **checks) -> proto.Frame:
+        """The next frame, unpacked and checked; the server's ERROR is a failure."""
+        return self._unpack(*self._next(), **checks)
+
+    def _unpack(self, at: int, n: int, **checks) -> proto.Frame:
+        """The frame at ``at`` in :attr:`reader`, unpacked and checked (ERROR: a failure)."""
+        try:
+            f = proto.unpack_frame(self.reader.frame_bytes(at, n), **checks)
+        except proto.ProtocolError as exc:
+            raise self._breach(exc) from None
         if f.type == proto.ERROR:
             raise self._fail(f"refused ({proto.ERROR_NAMES.get(f.code, f.code)}): {f.reason}",
                              PROTOCOL_ERROR)
         return f
 
-    def _send(self, data: bytes) -> None:
+    def _send(self, data) -> None:
         try:
             self._sock.sendall(data)
-        except TimeoutError:
+        except (TimeoutError, BlockingIOError):
             raise self._fail(f"could not send within {self.timeout_s:g} s", NO_ANSWER) from None
         except OSError as exc:
             raise self._fail(f"connection lost ({exc.strerror or exc})",
@@ -651,7 +893,9 @@ class TcpPlant:
             raise PlantConnectionError(f"cannot connect to {self.address}: "
                                        f"{exc.strerror or exc}") from None
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        kernel_timeouts(sock, self.timeout_s, self.timeout_s)  # else the socket's own timeout
         self._sock, self._tick = sock, 0
+        self.reader.attach(sock)
         self._send(hello)
         f = self._read(expect=proto.HELLO_OK, tick=0)
         self._substeps = f.substeps
@@ -671,11 +915,19 @@ class TcpPlant:
             raise PlantConnectionError("not connected: reset() opens the session")
         k = self._tick + 1
         t0 = time.perf_counter()
-        self._send(proto.pack_torque(k, tau, dt_s))
-        f = self._read(expect=proto.STATE, tick=k)
+        out = self.send_buffer
+        proto.pack_torque_into(out, k, tau, dt_s)  # a TORQUE frame is 48 bytes: all of out
+        self._send(out)
+        at, n = self._next()
+        v = proto.tick_values(self.reader.buffer, at, n, proto.STATE, k)
+        if v is None:  # not a plain STATE of tick k: the server's ERROR, or a breach
+            f = self._unpack(at, n, expect=proto.STATE, tick=k)
+            q, dq = f.q, f.dq
+        else:
+            q, dq = v[6:9], v[9:12]
         self.round_trip_s.append(time.perf_counter() - t0)
         self._tick = k
-        return f.q, f.dq
+        return q, dq
 
     def _drop(self) -> None:
         if self._sock is not None:
@@ -696,7 +948,7 @@ class TcpPlant:
         try:
             self._sock.sendall(proto.pack_bye(self._tick))
             self._sock.settimeout(min(self.timeout_s, 1.0))
-            read_frame(self._sock, expect=proto.BYE)
+            self._read(expect=proto.BYE)
         except (OSError, EOFError, proto.ProtocolError):
             pass
         finally:
@@ -732,16 +984,8 @@ class TcpFiveBarPlant(TcpPlant):
         self.host, self.port, self.timeout_s, self.ts_s = host, int(port), timeout_s, ts_s
         self.model = model
         n = DEFAULT_SUBSTEPS if substeps is None else int(substeps)
-        self._spec = dict(device="fivebar", params=proto.fivebar_params(model), ts_s=ts_s,
-                          substeps=n)
-        try:
-            proto.pack_hello(**self._spec)
-        except proto.ProtocolError as exc:
-            raise ValueError(f"the plant server cannot take this device: {exc}") from None
-        self._sock: socket.socket | None = None
-        self._tick = 0
-        self._substeps: int | None = None
-        self.round_trip_s: list[float] = []
+        self._setup(dict(device="fivebar", params=proto.fivebar_params(model), ts_s=ts_s,
+                         substeps=n), "device")
         self.state = None
 
     def start(self, q0, dq0):
@@ -755,8 +999,7 @@ class TcpFiveBarPlant(TcpPlant):
 
     def step(self, tau):
         """Hold ``tau`` (Q1, Q2 N m) one period on the server; the state (4,)."""
-        import numpy as np
-
-        q, dq = self.advance((float(tau[0]), float(tau[1]), 0.0), self.ts_s)
-        self.state = np.array([q[0], q[1], dq[0], dq[1]])
-        return self.state.copy()
+        q, dq = self.advance([float(tau[0]), float(tau[1]), 0.0], self.ts_s)
+        state = self.state  # made by start, refilled each tick
+        state[0], state[1], state[2], state[3] = q[0], q[1], dq[0], dq[1]
+        return state.copy()

@@ -7,10 +7,12 @@ Prints, each next to a baseline measured in the same run:
   loop) against the same replay through the float loop in pure Python (a plant whose
   ``advance`` calls ``gonioflow.sim.kernel.advance``: the loop as it ran before); targets
   >= 5000x and >= 1000x real time;
-- ``NukawaModel``'s M + V + G for one state per call from Python, and per state in a batch of
-  10,000, against Pinocchio's ``crba`` + ``nonLinearEffects`` on the same robot if Pinocchio
-  is installed (``pip install pin``), else against the numpy transcription of the equations;
-  targets <= 2x Pinocchio per call, batched >= 10x faster per state than Pinocchio per call;
+- ``NukawaModel``'s M + V + G for one state per call from Python (three calls, and
+  ``dynamics_terms``' one), and per state in a batch of 10,000, against Pinocchio's ``crba``
+  + ``nonLinearEffects`` on the same robot if Pinocchio is installed (``pip install pin``),
+  else against the numpy transcription of the equations; targets <= 2x Pinocchio per call,
+  batched >= 10x faster per state than Pinocchio per call; and ``forward_dynamics`` per
+  call next to Pinocchio's ``aba`` (no target);
 - the first-call cost of the compiled code in a fresh process (numba's start-up and the cache).
 
 Run: ``python bench/speed.py``.
@@ -93,25 +95,42 @@ def pinocchio_model(model):
     return pm, pm.createData()
 
 
+def _per_call(fns: dict, reps: int, rounds: int = 15) -> dict:
+    """Seconds per call of each ``fn`` (``reps`` calls a round), the best round of each.
+
+    The functions take turns, round by round, so that a load from elsewhere on the shared
+    machine falls on all of them alike.
+    """
+    best = dict.fromkeys(fns, float("inf"))
+    for _ in range(rounds):
+        for name, fn in fns.items():
+            best[name] = min(best[name], best_of(lambda fn=fn: [fn() for _ in range(reps)], 1))
+    return {name: t / reps for name, t in best.items()}
+
+
+def _verdict(ok: bool) -> str:
+    return "met" if ok else "NOT met"
+
+
 def model_figures() -> None:
-    """M + V + G per call and per state in a batch, against Pinocchio or numpy."""
+    """M + V + G per call and per state in a batch, against Pinocchio or numpy.
+
+    One state per call three ways: ``mass_matrix``, ``coriolis`` and ``gravity`` (three
+    calls), ``dynamics_terms`` (one call, the three terms), and ``forward_dynamics``; each
+    next to Pinocchio's ``crba`` + ``nonLinearEffects`` (``aba`` for forward dynamics)
+    measured in the same rounds.
+    """
     from gonioflow.sim import NukawaModel
 
     m = NukawaModel.table1()
     rng = np.random.default_rng(0)
-    qs, dqs = rng.normal(size=(2, 10_000, 3))
-    q, dq = qs[0].copy(), dqs[0].copy()
-    m.mass_matrix(q), m.coriolis(q, dq), m.gravity(q)  # compile / load
+    qs, dqs, taus = rng.normal(size=(3, 10_000, 3))
+    q, dq, tau = qs[0].copy(), dqs[0].copy(), taus[0].copy()
+    m.dynamics_terms(q, dq), m.forward_dynamics(q, dq, tau)  # compile / load
     m.mass_matrix(qs), m.coriolis(qs, dqs), m.gravity(qs)
-    reps = 20_000
-
-    def per_call():
-        for _ in range(reps):
-            m.mass_matrix(q)
-            m.coriolis(q, dq)
-            m.gravity(q)
-
-    ours = best_of(per_call, 3) / reps
+    ours = {"three calls": lambda: (m.mass_matrix(q), m.coriolis(q, dq), m.gravity(q)),
+            "one call": lambda: m.dynamics_terms(q, dq),
+            "forward": lambda: m.forward_dynamics(q, dq, tau)}
     batch = best_of(lambda: (m.mass_matrix(qs), m.coriolis(qs, dqs), m.gravity(qs)), 5) / 10_000
     try:
         import pinocchio as pin
@@ -119,27 +138,35 @@ def model_figures() -> None:
         pin = None
     if pin is not None:
         pm, pd = pinocchio_model(m)
-        crba, nle = pin.crba, pin.nonLinearEffects
+        crba, nle, aba = pin.crba, pin.nonLinearEffects, pin.aba
         mm = crba(pm, pd, q)
         mm = np.triu(mm) + np.triu(mm, 1).T
         err = max(np.abs(mm - m.mass_matrix(q)).max(),
-                  np.abs(nle(pm, pd, q, dq) - m.coriolis(q, dq) - m.gravity(q)).max())
-
-        def base():
-            for _ in range(reps):
-                crba(pm, pd, q)
-                nle(pm, pd, q, dq)
-
-        ref, what = best_of(base, 3) / reps, f"Pinocchio {pin.__version__} crba + nonLinearEffects"
-        agree = f"; agree with ours to {err:.1e}"
+                  np.abs(nle(pm, pd, q, dq) - m.coriolis(q, dq) - m.gravity(q)).max(),
+                  np.abs(aba(pm, pd, q, dq, tau - np.asarray(m.kfr) * dq)
+                         - m.forward_dynamics(q, dq, tau)).max())
+        times = _per_call({**ours, "base": lambda: (crba(pm, pd, q), nle(pm, pd, q, dq)),
+                           "base forward": lambda: aba(pm, pd, q, dq, tau)}, 5_000)
+        what = f"Pinocchio {pin.__version__} crba + nonLinearEffects"
+        agree = f"; Pinocchio and ours agree to {err:.1e}"
     else:
-        ref, what, agree = numpy_mvg_time(m, q, dq), "numpy transcription", ""
-    print(f"NukawaModel M + V + G, one state per call: {1e6 * ours:.1f} us; {what} (baseline): "
-          f"{1e6 * ref:.1f} us{agree}; ratio {ours / ref:.2f}; target <= 2x: "
-          f"{'met' if ours <= 2 * ref else 'NOT met'}")
+        times = _per_call(ours, 5_000)
+        times["base"] = numpy_mvg_time(m, q, dq)
+        what, agree = "numpy transcription", ""
+    ref = times["base"]
+    for key, label in (("three calls", "mass_matrix + coriolis + gravity, three calls"),
+                       ("one call", "dynamics_terms, one call")):
+        t = times[key]
+        print(f"NukawaModel M + V + G, one state per call ({label}): {1e6 * t:.2f} us; {what} "
+              f"(baseline): {1e6 * ref:.2f} us; ratio {t / ref:.2f}; target <= 2x: "
+              f"{_verdict(t <= 2 * ref)}")
+    if "base forward" in times:
+        print(f"NukawaModel forward_dynamics, one state per call: {1e6 * times['forward']:.2f} us; "
+              f"Pinocchio aba (baseline): {1e6 * times['base forward']:.2f} us; ratio "
+              f"{times['forward'] / times['base forward']:.2f} (no target){agree}")
     print(f"NukawaModel M + V + G, batched (10,000 states): {1e9 * batch:.0f} ns per state, "
           f"{ref / batch:.0f}x faster per state than the baseline per call; target >= 10x: "
-          f"{'met' if ref / batch >= 10 else 'NOT met'}")
+          f"{_verdict(ref / batch >= 10)}")
 
 
 def numpy_mvg_time(m, q, dq) -> float:

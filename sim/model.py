@@ -23,7 +23,12 @@ and 3 (its thigh and shank are the female values, its foot mass the male one, an
 ``L3 = 0.3278 m`` is not 4.25 % of 1.85 m), so it is a preset of its own.
 
 Every method takes numpy arrays in SI units (``q`` in rad, ``qd`` in rad/s, ``tau`` in N m),
-one state of shape ``(3,)`` or a batch of shape ``(..., 3)``, and returns numpy arrays.
+one state of shape ``(3,)`` or a batch of shape ``(..., 3)``, and returns numpy arrays. The
+arithmetic is compiled (:mod:`gonioflow.sim.jit`). One state as a float64 array costs about
+a microsecond a call (a few attribute checks and :func:`math.isfinite` on its three floats,
+then the compiled code); :meth:`NukawaModel.dynamics_terms` gives ``M``, ``V`` and ``G`` in
+one call. Any other input (lists, other dtypes, a batch) gives the same numbers through the
+compiled batch, whose checks run once over the whole array.
 
 Examples
 --------
@@ -107,6 +112,15 @@ def _state(x, name: str) -> np.ndarray:
     return arr
 
 
+def _c_rows(arr: np.ndarray) -> np.ndarray:
+    """``arr`` as rows ``(N, 3)``, C-contiguous, aligned and writable (a copy if need be).
+
+    The compiled functions then see one array type: a read-only or misaligned input would
+    be another, and several types in one call fail numba's typing (``_finite_rows``).
+    """
+    return np.require(arr.reshape(-1, 3), requirements="CAW")
+
+
 def _rows3(x, name: str) -> tuple[np.ndarray, tuple]:
     """``x`` as a C-contiguous float array ``(N, 3)`` and its own shape ``(..., 3)``.
 
@@ -119,25 +133,82 @@ def _rows3(x, name: str) -> tuple[np.ndarray, tuple]:
         raise SimInputError(f"{name} must be numbers, got {x!r}") from None
     if arr.ndim == 0 or arr.shape[-1] != 3:
         raise SimInputError(f"{name} must have shape (3,) or (..., 3), got {arr.shape}")
-    return np.ascontiguousarray(arr.reshape(-1, 3)), arr.shape
+    return _c_rows(arr), arr.shape
 
 
-_JIT = []  # the compiled kernels' module, once imported
+_JIT = None  # the compiled kernels' module, once imported
+_ONE = None  # the compiled one-state functions, once resolved (_one_state)
+_F64 = np.dtype(np.float64)
+_ndarray, _isfinite = np.ndarray, math.isfinite  # module names: a lookup less per call
 
 
 def _jit():
     """The compiled kernels, imported on first use (numba loads in about 0.5 s)."""
-    if not _JIT:
+    global _JIT
+    if _JIT is None:
         from gonioflow.sim import jit
 
-        _JIT.append(jit)
-    return _JIT[0]
+        _JIT = jit
+    return _JIT
 
 
-def _one(x) -> bool:
-    """Whether ``x`` is one state as the compiled one-state functions take it: ``(3,)`` C float."""
-    return (type(x) is np.ndarray and x.shape == (3,) and x.dtype == np.float64
-            and x.flags.c_contiguous)
+# One state per call: a call costs what Python does around the arithmetic (checks, the
+# compiled call, the output array), so the checks are a few attribute tests and math.isfinite
+# on three floats, and the compiled code is called without numba's dispatcher (_entry).
+# Anything the fast path does not take (lists, other dtypes or shapes, a value that is not
+# finite) goes the general path (_rows3 and the compiled batch), which gives the same numbers
+# bit for bit (the same compiled arithmetic) or words the refusal.
+
+def _one(x) -> list | None:
+    """The three floats of ``x`` if it is one finite state, a float64 array ``(3,)``."""
+    if type(x) is _ndarray and x.dtype is _F64 and x.shape == (3,):
+        v = x.tolist()
+        if _isfinite(v[0]) and _isfinite(v[1]) and _isfinite(v[2]):
+            return v
+    return None
+
+
+def _row(x) -> np.ndarray | None:
+    """``x`` as the row ``(1, 3)`` of a batch if it is a float64 ``(3,)`` as a batch's rows are.
+
+    Contiguous, aligned and writable: the array itself goes to the compiled code, whose
+    types must be those :func:`_entry` resolved (:func:`_rows3`'s rows).
+    """
+    if (type(x) is _ndarray and x.dtype is _F64 and x.strides == (8,) and len(x) == 3
+            and x.flags.behaved):
+        return x[None]
+    return None
+
+
+def _entry(fn, *example):
+    """The machine code of the compiled ``fn`` for the argument types of ``example``.
+
+    numba's dispatcher types every argument of every call to choose the compiled version
+    (about 150 ns of a one-state call); the fast path always passes the same types (the
+    model's parameter array, Python floats, fresh float64 arrays), so it calls that version
+    directly. If this numba does not give it, the dispatcher itself.
+    """
+    fn(*example)  # compiled, or loaded from numba's cache
+    try:
+        return fn.get_overload(tuple(fn.typeof_pyval(a) for a in example))
+    except (AttributeError, KeyError, TypeError):
+        return fn
+
+
+def _one_state(p: np.ndarray) -> tuple:
+    """The compiled ``(M, V, G, forward dynamics)`` of the fast path (:mod:`gonioflow.sim.jit`).
+
+    ``p`` a model's parameter array (any model's: the examples only fix the types).
+    """
+    global _ONE
+    if _ONE is None:
+        jit = _jit()
+        row = np.zeros((1, 3))
+        _ONE = (_entry(jit._mass, p, 0.0, 0.0, np.empty((3, 3))),
+                _entry(jit._coriolis, p, 0.0, 0.0, 0.0, 0.0, 0.0, np.empty(3)),
+                _entry(jit._gravity, p, 0.0, 0.0, 0.0, np.empty(3)),
+                _entry(jit.forward_dynamics, p, row, row, row, np.empty((1, 3))))
+    return _ONE
 
 
 def _refuse(*named) -> None:
@@ -259,9 +330,9 @@ class NukawaModel:
                             ("source", str(self.source))):
             object.__setattr__(self, name, value)
         object.__setattr__(self, "_k", _constants(self))
-        p = np.array((*lengths, *self.masses_kg, g, *kfr), dtype=float)
-        p.flags.writeable = False
-        object.__setattr__(self, "_p", p)
+        # the compiled functions' parameters; never written, but left writable: numba's fast
+        # argument typing skips read-only arrays, which costs every call about 70 ns more
+        object.__setattr__(self, "_p", np.array((*lengths, *self.masses_kg, g, *kfr)))
 
     # ---------------------------------------------------------------- construction
 
@@ -433,10 +504,11 @@ class NukawaModel:
         >>> round(float(M[2, 2]), 6), bool(np.allclose(M, M.T, rtol=1e-15))
         (1.304166, True)
         """
-        if _one(q):
-            out = _jit().mass_matrix1(self._p, q)
-            if out.size:
-                return out
+        v = _one(q)
+        if v is not None:
+            out = np.empty((3, 3))
+            (_ONE or _one_state(self._p))[0](self._p, v[1], v[2], out)
+            return out
         rows, shape = _rows3(q, "q")
         out = np.empty((rows.shape[0], 3, 3))
         if not _jit().mass_matrix(self._p, rows, out):
@@ -455,10 +527,11 @@ class NukawaModel:
         >>> np.round(m.coriolis([0.0, np.pi / 2, 0.0], [1.0, 0.0, 0.0]), 4)  # knee bent 90
         array([0.    , 7.3378, 1.8329])
         """
-        if _one(q) and _one(dq):
-            out = _jit().coriolis1(self._p, q, dq)
-            if out.size:
-                return out
+        v, d = _one(q), _one(dq)
+        if v is not None and d is not None:
+            out = np.empty(3)
+            (_ONE or _one_state(self._p))[1](self._p, v[1], v[2], d[0], d[1], d[2], out)
+            return out
         rows, shape = _rows3(q, "q")
         drows, dshape = _rows3(dq, "dq")
         if dshape != shape:
@@ -477,15 +550,45 @@ class NukawaModel:
         >>> np.round(NukawaModel.table1().gravity(np.radians([-90.0, 0.0, 90.0])), 3) + 0.0
         array([38.99, 38.99, 38.99])
         """
-        if _one(q):
-            out = _jit().gravity1(self._p, q)
-            if out.size:
-                return out
+        v = _one(q)
+        if v is not None:
+            out = np.empty(3)
+            (_ONE or _one_state(self._p))[2](self._p, v[0], v[1], v[2], out)
+            return out
         rows, shape = _rows3(q, "q")
         out = np.empty((rows.shape[0], 3))
         if not _jit().gravity(self._p, rows, out):
             _refuse((q, "q"))
         return out.reshape(shape)
+
+    def dynamics_terms(self, q, dq) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(M(q), V(q, qd), G(q))`` in one call, as :meth:`mass_matrix`, :meth:`coriolis`, ...
+
+        The three terms of the plant's equation, for a caller that needs them all (a
+        computed-torque law): on one state, one check of ``q`` and ``dq`` and one Python call
+        instead of three. The same numbers, shapes and refusals as the three methods.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> m = NukawaModel.table1()
+        >>> q, dq = np.array([0.3, -1.0, 1.2]), np.array([1.0, -2.0, 0.5])
+        >>> M, V, G = m.dynamics_terms(q, dq)
+        >>> M.shape, V.shape, G.shape
+        ((3, 3), (3,), (3,))
+        >>> bool(np.array_equal(M, m.mass_matrix(q)) and np.array_equal(V, m.coriolis(q, dq)))
+        True
+        """
+        v, d = _one(q), _one(dq)
+        if v is not None and d is not None:
+            mass, coriolis, gravity, _ = _ONE or _one_state(self._p)
+            p, (q1, q2, q3) = self._p, v
+            M, V, G = np.empty((3, 3)), np.empty(3), np.empty(3)
+            mass(p, q2, q3, M)
+            coriolis(p, q2, q3, d[0], d[1], d[2], V)
+            gravity(p, q1, q2, q3, G)
+            return M, V, G
+        return self.mass_matrix(q), self.coriolis(q, dq), self.gravity(q)
 
     def friction(self, dq) -> np.ndarray:
         """The viscous friction torque on the joints, ``tau_f = -kfr * qd``, N m.
@@ -511,10 +614,12 @@ class NukawaModel:
         >>> bool(qdd[0] < 0)          # unheld, the horizontal leg falls
         True
         """
-        if _one(q) and _one(dq) and _one(tau):
-            out = _jit().forward_dynamics1(self._p, q, dq, tau)
-            if out.size:
-                return out
+        row, drow, trow = _row(q), _row(dq), _row(tau)
+        if row is not None and drow is not None and trow is not None:
+            out = np.empty((1, 3))
+            if (_ONE or _one_state(self._p))[3](self._p, row, drow, trow, out):
+                return out[0]
+            _refuse((q, "q"), (dq, "dq"), (tau, "tau"))
         rows, shape = _rows3(q, "q")
         drows, dshape = _rows3(dq, "dq")
         trows, tshape = _rows3(tau, "tau")
@@ -579,7 +684,7 @@ def _broadcast3(*arrays) -> tuple:
     except ValueError:
         raise SimInputError("the joint arrays must broadcast together, got shapes "
                             f"{[np.shape(a) for a in arrays]}") from None
-    return (*(np.ascontiguousarray(a.reshape(-1, 3)) for a in full), full[0].shape)
+    return (*(_c_rows(a) for a in full), full[0].shape)
 
 
 def _positive(value, name: str, unit: str) -> float:

@@ -36,8 +36,8 @@ def pyplot() -> Any:
     return plt
 
 
-def png_bytes(fig: Any, *, dpi: int = 100) -> bytes:
-    """The figure as PNG bytes; the figure is closed.
+def png_bytes(fig: Any, *, dpi: int = 100, close: bool = True) -> bytes:
+    """The figure as PNG bytes; the figure is closed unless ``close`` is False.
 
     Examples
     --------
@@ -47,7 +47,8 @@ def png_bytes(fig: Any, *, dpi: int = 100) -> bytes:
     """
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
-    pyplot().close(fig)
+    if close:
+        pyplot().close(fig)
     return buf.getvalue()
 
 

@@ -45,6 +45,8 @@ REALTIME_COLUMNS = ["lateness_s", "late", "safe_action"]  # appended for a real-
 LEG_PLOT = "leg"  # the stick figure, added by plot_pngs when given the plant's link lengths
 OVERLAY_PLOT = "overlay"  # clinical angles over motor torques: the report's first figure
 THUMBNAIL_PLOT = "thumbnail"  # the exercise's main joint, small: the demo index's picture
+#: The detail plots of :func:`plot_pngs`, in robot joint coordinates, in the report's order.
+DETAIL_PLOTS = ("angles", "error", "torque", "velocity")
 #: Clinical names of the joints' angles, as the report's figure and table label them.
 CLINICAL_NAMES = {"hip": "hip flexion", "knee": "knee flexion", "ankle": "ankle dorsiflexion"}
 #: The repetition joints' names (the Angles CSV's columns without ``_deg``).
@@ -517,15 +519,17 @@ def thumbnail_png(result: ReplayResult, *, backrest_deg: float | None,
     return png_bytes(fig, dpi=80)
 
 
-def plot_pngs(result: ReplayResult, *, lengths_m=None, name: str | None = None
-              ) -> dict[str, bytes]:
+def plot_pngs(result: ReplayResult, *, lengths_m=None, name: str | None = None,
+              plots: Sequence[str] = DETAIL_PLOTS) -> dict[str, bytes]:
     """PNG bytes per plot in robot joint coordinates, with a safety stop marked.
 
     ``angles`` (desired against actual per robot joint), ``error``, ``torque`` (with the
     saturation lines) and ``velocity``; with ``lengths_m`` (the plant model's thigh, shank
     and foot lengths, m) also ``leg``, the stick figure of :func:`leg_png`. ``name`` (the
     reference's file; only its name is shown) starts each title. The legend is below the
-    panels, never over the data.
+    panels, never over the data. ``plots`` picks some of :data:`DETAIL_PLOTS`. The plots are
+    drawn one after the other on one figure (its panels and ticks made once), each on panels
+    cleared of the one before.
 
     Examples
     --------
@@ -552,19 +556,33 @@ def plot_pngs(result: ReplayResult, *, lengths_m=None, name: str | None = None
             ax.plot(t, deg(r.dq_ref[:, j]), "--", color="tab:blue", lw=1.0, label="desired"),
             ax.plot(t, deg(r.dq[:, j]), color="tab:red", lw=1.2, label="actual"))),
     }
-    for key, (what, ylabel, draw) in specs.items():
-        fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-        for j, ax in enumerate(axes):
-            draw(j, ax)
-            ax.set_ylabel(f"q{j + 1} {JOINTS[j]}\n{ylabel}", fontsize=8)
-            ax.grid(alpha=0.3)
-            if r.stop is not None:
-                ax.axvline(r.stop.time_s, color="k", lw=1.0, ls=":", label="safety stop")
-        axes[-1].set_xlabel("time (s)")
-        rows = legend_below(fig, axes)
-        margins_in(fig, left=0.85, right=0.15, top=0.4, bottom=0.5 + 0.22 * rows, hspace=0.1)
-        fig.suptitle(_title(name, what, r.stop))
-        out[key] = png_bytes(fig, dpi=80)
+    unknown = [p for p in plots if p not in specs]
+    if unknown:
+        raise ValueError(f"unknown plot(s) {unknown}: one of {', '.join(DETAIL_PLOTS)}")
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    try:
+        for key in plots:
+            what, ylabel, draw = specs[key]
+            for j, ax in enumerate(axes):
+                for artist in [*ax.lines, *ax.patches, *ax.collections]:
+                    artist.remove()  # the plot before's: the panels are as new
+                ax.relim()
+                draw(j, ax)
+                ax.set_ylabel(f"q{j + 1} {JOINTS[j]}\n{ylabel}", fontsize=8)
+                if r.stop is not None:
+                    ax.axvline(r.stop.time_s, color="k", lw=1.0, ls=":", label="safety stop")
+            for legend in list(fig.legends):
+                legend.remove()
+            rows = legend_below(fig, axes)
+            margins_in(fig, left=0.85, right=0.15, top=0.4, bottom=0.5 + 0.22 * rows,
+                       hspace=0.1)
+            fig.suptitle(_title(name, what, r.stop))
+            out[key] = png_bytes(fig, dpi=80, close=False)
+    finally:
+        plt.close(fig)
     if lengths_m is not None:
         out[LEG_PLOT] = leg_png(result, lengths_m, name=name)
     return out

@@ -287,3 +287,25 @@ def test_the_leg_drawing_is_large():
     width, height = struct.unpack(">II", png[16:24])
     # six instants, three a row: each panel at least 300 px wide, 250 px high
     assert width / 3 >= 300 and height / 2 >= 250
+
+
+def test_detail_plots_drawn_on_one_figure_equal_each_drawn_alone():
+    """plot_pngs draws its plots one after the other on one figure: no artist of the plot
+    before (lines, saturation lines, the stop's line, the legend) is left in the next one."""
+    from dataclasses import replace
+
+    from gonioflow.replay import SafetyStop
+    from gonioflow.replay.report import DETAIL_PLOTS, _example_replay, plot_pngs
+
+    r = _example_replay(60)
+    stopped = replace(r, stop=SafetyStop("tracking", 40, 0.8, "knee", 12.0, 10.0, "deg"))
+    for result in (r, stopped):
+        together = plot_pngs(result, name="x_ref.csv")
+        for key in DETAIL_PLOTS:
+            alone = plot_pngs(result, name="x_ref.csv", plots=[key])
+            assert list(alone) == [key] and alone[key] == together[key], key
+    # a different figure for the stopped replay (its line and title), not the same bytes
+    assert plot_pngs(stopped, plots=["angles"])["angles"] != plot_pngs(r, plots=["angles"])[
+        "angles"]
+    with pytest.raises(ValueError, match="unknown plot"):
+        plot_pngs(r, plots=["speed"])

@@ -1,23 +1,25 @@
-"""Benchmark: a design-range sweep's cases per second with 1 and 2 workers, and its projection.
+"""Benchmark: the full design-range sweep's time with 2 workers, against 1 worker (same run).
 
-The full design range of issue 7 is heights 1.44-1.85 m every 0.01 m (42) x body masses
-50-100 kg every 2 kg (26) x the six exercises of the bundled session: 6552 cases. The bench
-builds the six references (``--on-rom-violation scale`` so that exercises 4 and 5, which leave
-the range of motion, are replayed too), plans the full sweep's tasks exactly as
-``gonioflow sweep`` does (the default chunk size), and runs a sample of them spread over the
-exercises and height bands (every task of two exercises by default: the three height bands of
-each, whose costs differ by the plants' step counts), costliest first as ``gonioflow sweep``
-hands them out: once serially (1 worker, the baseline, in this process) and once in a pool of
-2 processes. It prints cases per second for each, the speedup, and the full
-range's projected time at the 2-worker rate. ``--full`` runs the whole range with 2 workers
+The full design range is heights 1.44-1.85 m every 0.01 m (42) x body masses 50-100 kg every
+2 kg (26) x the six exercises of the bundled session: 6552 cases. The bench builds the six
+references (``--on-rom-violation scale`` so that exercises 4 and 5, which leave the range of
+motion, are replayed too), plans the full sweep's tasks exactly as ``gonioflow sweep`` does
+(the default chunk size), and runs a sample of them spread over the exercises and height bands
+(every task of two exercises by default: the three height bands of each, whose costs differ by
+the plants' step counts), costliest first as ``gonioflow sweep`` hands them out: once serially
+(1 worker, the baseline, in this process, after a one-case warm-up that loads the compiled
+code) and once in a pool of 2 processes (their start-up counted). It prints cases per second
+for each, the speedup, the CPU seconds each run took, the full range's time projected at each
+rate, and whether the two runs gave the same rows. ``--full`` runs the whole range both ways
 instead of projecting.
 
 Every case is replayed to the end (the supervisor's tracking tolerance and saturation time
-relaxed): the longest a case can take. With the default subject plants (Table 3's short foot
-link) most cases of a default sweep stop early at the ankle, which is faster than this.
+relaxed): the longest a case can take.
 
-Targets (issue 7): the full design range in under 10 minutes on this 2-core machine, and a
-speedup of at least 1.8 with 2 workers.
+Target (issue 17): the full design range in under 30 s on this 2-core machine, with the serial,
+process-pool and Dask tables identical (the tests check those; the bench compares its two runs).
+The machine is shared: the load average before the runs is printed with the figures, and the
+pool's CPU time over two cores, what the wall time would be with nothing else running.
 
 Run: ``python bench/sweep.py [--exercises N] [--full]``.
 """
@@ -25,10 +27,14 @@ Run: ``python bench/sweep.py [--exercises N] [--full]``.
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import resource
 import tempfile
 import time
 from pathlib import Path
+
+TARGET_S = 30.0
 
 
 def plan(folder: Path):
@@ -42,52 +48,83 @@ def plan(folder: Path):
     return cases, plan_tasks(cases, refs, settings)
 
 
-def timed(tasks, executor: str, workers: int | None) -> tuple[float, int]:
-    """Seconds to run the tasks (costliest first, as gonioflow sweep) and their cases."""
+def cpu_s(who: int) -> float:
+    """User + system CPU seconds of this process or of its finished children so far."""
+    r = resource.getrusage(who)
+    return r.ru_utime + r.ru_stime
+
+
+def timed(tasks, executor: str, workers: int | None) -> tuple[float, float, list[dict]]:
+    """Wall and CPU seconds to run the tasks (costliest first, as gonioflow sweep), their rows.
+
+    The CPU time is this process's for ``"serial"``, the pool's worker processes' (start-up
+    included, counted once they have exited) for ``"process"``.
+    """
     from gonioflow.studies.executors import run_tasks
     from gonioflow.studies.sweep import balanced_order, run_task
 
     ordered = [tasks[i] for i in balanced_order(tasks)]
-    start = time.perf_counter()
-    n = sum(len(rows) for _, rows in run_tasks(run_task, ordered, executor=executor,
-                                               workers=workers))
-    return time.perf_counter() - start, n
+    who = resource.RUSAGE_SELF if executor == "serial" else resource.RUSAGE_CHILDREN
+    cpu, start = cpu_s(who), time.perf_counter()
+    rows = [r for _, part in run_tasks(run_task, ordered, executor=executor, workers=workers)
+            for r in part]
+    took = time.perf_counter() - start
+    return took, cpu_s(who) - cpu, sorted(rows, key=lambda r: r["case_id"])
+
+
+def same_rows(a: list[dict], b: list[dict]) -> bool:
+    """Whether two runs gave the same rows, value for value (NaN equal to NaN)."""
+    def same(x, y) -> bool:
+        if isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y):
+            return True
+        return x == y
+
+    return len(a) == len(b) and all(r.keys() == s.keys() and all(same(r[k], s[k]) for k in r)
+                                    for r, s in zip(a, b, strict=True))
 
 
 def main() -> None:
-    """Time the sample serially and with 2 workers; print rates, speedup and projection."""
+    """Time the sample (or the whole range) with 1 and 2 workers; print rates and the target."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--exercises", type=int, default=2,
                     help="sample: every task (height band) of this many exercises")
-    ap.add_argument("--full", action="store_true", help="run the whole range (2 workers)")
+    ap.add_argument("--full", action="store_true", help="run the whole range (1 and 2 workers)")
     args = ap.parse_args()
+    from gonioflow.studies.sweep import SweepTask, run_task
+
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         cases, tasks = plan(Path(tmp))
         print(f"{len(cases)} cases in {len(tasks)} tasks of ~{len(tasks[0].cases)} "
               f"(references built in {time.perf_counter() - t0:.1f} s); cores: "
-              f"{os.cpu_count()}")
+              f"{os.cpu_count()}; load average {os.getloadavg()[0]:.2f}")
+        t0 = time.perf_counter()
+        run_task(SweepTask(tasks[0].reference, tasks[0].cases[:1], tasks[0].settings))
+        print(f"warm-up (one case, the compiled code loaded): {time.perf_counter() - t0:.1f} s")
         if args.full:
-            seconds, n = timed(tasks, "process", 2)
-            print(f"full design range with 2 workers: {n} cases in {seconds:.0f} s "
-                  f"({n / seconds:.1f} cases/s); target < 600 s: "
-                  f"{'met' if seconds < 600 else 'NOT met'}")
-            return
-        names = list(dict.fromkeys(t.cases[0].exercise for t in tasks))
-        chosen = names[::max(1, len(names) // args.exercises)][:args.exercises]
-        sample = [t for t in tasks if t.cases[0].exercise in chosen]
-        s1, n = timed(sample, "serial", None)
-        s2, _ = timed(sample, "process", 2)
+            sample, what = tasks, "full design range"
+        else:
+            names = list(dict.fromkeys(t.cases[0].exercise for t in tasks))
+            chosen = names[::max(1, len(names) // args.exercises)][:args.exercises]
+            sample = [t for t in tasks if t.cases[0].exercise in chosen]
+            what = f"sample ({', '.join(chosen)})"
+        s1, c1, rows1 = timed(sample, "serial", None)
+        s2, c2, rows2 = timed(sample, "process", 2)
+        n = len(rows1)
         r1, r2 = n / s1, n / s2
-        projected = len(cases) / r2
-        print(f"sample: {n} cases ({len(sample)} tasks: "
-              f"{', '.join(sorted({t.cases[0].exercise for t in sample}))})")
-        print(f"1 worker (serial, baseline): {s1:.1f} s, {r1:.1f} cases/s")
-        print(f"2 workers (process pool):    {s2:.1f} s, {r2:.1f} cases/s; speedup "
-              f"{r2 / r1:.2f}; target >= 1.8: {'met' if r2 / r1 >= 1.8 else 'NOT met'}")
-        print(f"full design range projected at the 2-worker rate: {projected:.0f} s "
-              f"({projected / 60:.1f} min); target < 10 min: "
-              f"{'met' if projected < 600 else 'NOT met'}")
+        print(f"{what}: {n} cases in {len(sample)} tasks")
+        print(f"1 worker (serial, baseline): {s1:.1f} s, {r1:.0f} cases/s; CPU {c1:.1f} s")
+        print(f"2 workers (process pool):    {s2:.1f} s, {r2:.0f} cases/s; speedup "
+              f"{r2 / r1:.2f}; CPU {c2:.1f} s (start-up included)")
+        print(f"same rows serial and process pool: {same_rows(rows1, rows2)}")
+        scale = len(cases) / n
+        how = "measured" if args.full else "projected at each rate"
+        full2 = s2 * scale
+        print(f"full design range ({len(cases)} cases), {how}: serial {s1 * scale:.1f} s, "
+              f"2 workers {full2:.1f} s; target < {TARGET_S:.0f} s with 2 workers: "
+              f"{'met' if full2 < TARGET_S else 'NOT met'}")
+        print(f"  (the 2 workers' CPU time over 2 cores, the wall time if nothing else ran: "
+              f"{c2 * scale / 2:.1f} s)")
 
 
 if __name__ == "__main__":

@@ -32,7 +32,6 @@ import numpy as np
 
 from gonioflow.joints import JOINTS
 from gonioflow.replay.loop import ReplayResult
-from gonioflow.sim.validation import normalized_ise_deg2
 
 SCHEMA = "gonioflow.replay.scores"
 SCHEMA_VERSION = 1
@@ -40,11 +39,15 @@ MIN_LAG_MOTION_DEG = 0.5
 MAX_LAG_S = 1.0
 
 
+def _check_ticks(t: np.ndarray, y: np.ndarray) -> None:
+    if t.ndim != 1 or t.size < 2 or y.shape != t.shape or not np.all(np.diff(t) > 0):
+        raise ValueError("need >= 2 increasing times and one value per time")
+
+
 def _trapezoid(t, y) -> float:
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
-    if t.ndim != 1 or t.size < 2 or y.shape != t.shape or not np.all(np.diff(t) > 0):
-        raise ValueError("need >= 2 increasing times and one value per time")
+    _check_ticks(t, y)
     return float(np.trapezoid(y, t))
 
 
@@ -100,6 +103,7 @@ def lag_s(desired, actual, dt_s: float, *, max_lag_s: float = MAX_LAG_S) -> floa
     whole-sample shifts up to ``max_lag_s`` either way; the peak is refined to a fraction of
     a sample by a parabola through it and its neighbours. ``None`` when ``desired`` moves less than
     :data:`MIN_LAG_MOTION_DEG` (taken as degrees) peak to peak, or the series are too short.
+    One series of :func:`lags_s` (which says how it is computed).
 
     Examples
     --------
@@ -110,22 +114,98 @@ def lag_s(desired, actual, dt_s: float, *, max_lag_s: float = MAX_LAG_S) -> floa
     >>> lag_s(np.zeros(50), np.zeros(50), 0.02) is None
     True
     """
+    x = np.asarray(actual, dtype=float)
+    if x.ndim != 1:
+        raise ValueError("desired and actual must be two series of the same length")
+    return lags_s(desired, x[None, :], dt_s, max_lag_s=max_lag_s)[0]
+
+
+def lags_s(desired, actual, dt_s: float, *, max_lag_s: float = MAX_LAG_S) -> list[float | None]:
+    """:func:`lag_s` of each row of ``actual`` against one ``desired`` series, at once, s.
+
+    The correlation coefficient at shift ``k`` (``actual[m]`` against ``desired[m - k]`` over
+    their overlap of ``L = n - |k|`` samples) is
+    ``(Sxy - Sx Sy / L) / sqrt((Sxx - Sx^2 / L) (Syy - Sy^2 / L))`` with the overlap's sums,
+    each series first centred on its own mean (which leaves the coefficient unchanged and keeps
+    the sums small): the cross sums ``Sxy`` of every shift are one :func:`numpy.correlate` of
+    the row with ``desired`` padded by zeros (one per row, so that a row's lag does not depend
+    on the other rows), the others the whole series' sums less the few samples a shift leaves
+    out. It equals the coefficient of the two centred windows to rounding
+    (the tests compare it with that loop). A window that does not move (its spread at rounding
+    level, 1e-10 of the whole series' sum of squares or less) has no coefficient there.
+
+    Parameters
+    ----------
+    desired : array-like (n,)
+        The desired series (deg).
+    actual : array-like (cases, n)
+        One actual series per row (deg).
+    dt_s : float
+        The sampling period, s.
+    max_lag_s : float
+        The largest shift either way, s (at most ``n - 3`` samples, at least one).
+
+    Returns
+    -------
+    list of float or None
+        The lag of each row, or None (``desired`` moves less than :data:`MIN_LAG_MOTION_DEG`,
+        ``n < 3``, or no shift has a coefficient).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(0, 8, 0.02)
+    >>> rows = np.array([np.sin(t - 0.1), np.sin(t + 0.04), np.full(t.size, 3.0)]) * 30
+    >>> [None if v is None else round(v, 3) for v in lags_s(np.sin(t) * 30, rows, 0.02)]
+    [0.1, -0.04, None]
+    """
     y = np.asarray(desired, dtype=float)
     x = np.asarray(actual, dtype=float)
-    if y.shape != x.shape or y.ndim != 1:
+    if y.ndim != 1 or x.ndim != 2 or x.shape[1] != y.size:
         raise ValueError("desired and actual must be two series of the same length")
-    if y.size < 3 or np.ptp(y) < MIN_LAG_MOTION_DEG:
-        return None
-    n = y.size
+    cases, n = x.shape
+    if n < 3 or np.ptp(y) < MIN_LAG_MOTION_DEG:
+        return [None] * cases
+    if cases == 0:
+        return []
     max_k = max(1, min(int(round(max_lag_s / dt_s)), n - 3))
+    y = y - y.mean()
+    x = x - x.mean(axis=1, keepdims=True)
+    # the cross sums, y[m - k] zero outside the series: one correlation per row, so that a row's
+    # numbers do not depend on the other rows (column i: shift k = i - max_k)
+    padded = np.concatenate((np.zeros(max_k), y, np.zeros(max_k)))
+    sxy = np.stack([np.correlate(padded, row, mode="valid")[::-1] for row in x])
     lags = np.arange(-max_k, max_k + 1)
-    c = np.empty(lags.size)
-    for i, k in enumerate(lags.tolist()):  # x[m] against y[m - k], over their overlap
-        a, b = (x[k:], y[:n - k]) if k >= 0 else (x[:n + k], y[-k:])
-        a = a - a.mean()
-        b = b - b.mean()
-        den = math.sqrt(float(np.dot(a, a)) * float(np.dot(b, b)))
-        c[i] = float(np.dot(a, b)) / den if den > 0 else -np.inf
+
+    def left_out(v):  # the sums of v and v^2 without its first / last k samples, k = 0..max_k
+        out = []
+        for w in (v, v * v):
+            whole = w.sum(axis=-1, keepdims=True)
+            zero = np.zeros((*w.shape[:-1], 1))
+            head = np.concatenate((zero, np.cumsum(w[..., :max_k], axis=-1)), axis=-1)
+            tail = np.concatenate((zero, np.cumsum(w[..., :-max_k - 1:-1], axis=-1)), axis=-1)
+            out.append((whole - head, whole - tail, whole))
+        return out
+
+    (x_head, x_tail, _), (xx_head, xx_tail, xx_all) = left_out(x)
+    (y_head, y_tail, _), (yy_head, yy_tail, yy_all) = left_out(y)
+    pos, neg = slice(0, max_k + 1), slice(max_k, 0, -1)  # k = 0..max_k and k = -max_k..-1
+    # k >= 0: x[k:] against y[:n-k]; k < 0: x[:n+k] against y[-k:]
+    sx = np.concatenate((x_tail[:, neg], x_head[:, pos]), axis=1)
+    sxx = np.concatenate((xx_tail[:, neg], xx_head[:, pos]), axis=1)
+    sy = np.concatenate((y_head[neg], y_tail[pos]))
+    syy = np.concatenate((yy_head[neg], yy_tail[pos]))
+    length = (n - np.abs(lags)).astype(float)
+    vx = sxx - sx * sx / length
+    vy = syy - sy * sy / length
+    moving = (vx > 1e-10 * xx_all) & (vy > 1e-10 * yy_all)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = np.where(moving, (sxy - sx * sy / length) / np.sqrt(vx * vy), -np.inf)
+    return [_peak_s(row, lags, dt_s) for row in c]
+
+
+def _peak_s(c: np.ndarray, lags: np.ndarray, dt_s: float) -> float | None:
+    """The shift of the largest coefficient, refined by a parabola, s (None: no coefficient)."""
     i = int(np.argmax(c))
     if not math.isfinite(c[i]):
         return None
@@ -189,34 +269,68 @@ def joint_scores(time_s, q_d_deg, q_deg, tau_nm, saturated, *, dt_s: float,
     >>> s["angle_max_deg"], s["rom_max_deg"], s["rom_headroom_max_deg"]
     (1.0, 10.0, 9.0)
     """
+    rows = [np.asarray(v)[None] for v in (q_deg, tau_nm, saturated)]
+    return joint_scores_many(time_s, q_d_deg, *rows, dt_s=dt_s,
+                             torque_limits_nm=[torque_limit_nm], rom_deg=rom_deg)[0]
+
+
+def joint_scores_many(time_s, q_d_deg, q_deg, tau_nm, saturated, *, dt_s: float,
+                      torque_limits_nm, rom_deg=None) -> list[dict]:
+    """:func:`joint_scores` of one joint for many cases over the same ticks and desired angle.
+
+    Each case is a row of ``q_deg``, ``tau_nm`` and ``saturated`` (shape ``(cases, K)``), with
+    its own motor limit; the scores are computed for all rows at once (the lags by
+    :func:`lags_s`), each row's as :func:`joint_scores` gives it alone.
+
+    Examples
+    --------
+    >>> s = joint_scores_many([0.0, 1.0], [0.0, 0.0], [[1.0, 1.0], [0.0, 2.0]],
+    ...                       [[50.0, -100.0], [0.0, 20.0]], [[False, True], [False, False]],
+    ...                       dt_s=1.0, torque_limits_nm=[100.0, 40.0])
+    >>> [(r["ise_deg2_s"], r["torque_max_pct_of_limit"], r["saturated_ticks"]) for r in s]
+    [(1.0, 50.0, 1), (2.0, 50.0, 0)]
+    """
     t = np.asarray(time_s, dtype=float)
     qd = np.asarray(q_d_deg, dtype=float)
     q = np.asarray(q_deg, dtype=float)
     tau = np.asarray(tau_nm, dtype=float)
+    sat = np.asarray(saturated)
+    _check_ticks(t, qd)
+    cases = q.shape[0] if q.ndim == 2 else -1
+    if q.shape != (cases, t.size) or tau.shape != q.shape or sat.shape != q.shape:
+        raise ValueError("need one row of angles, torques and saturation flags per case, one "
+                         "value per time")
+    limits = np.broadcast_to(np.asarray(torque_limits_nm, dtype=float), (cases,)).tolist()
     e = qd - q
-    lim = float(torque_limit_nm)
-    pct = (lambda v: 100.0 * v / lim) if math.isfinite(lim) else (lambda v: None)
-    tmax, tmin = float(tau.max()), float(tau.min())
-    out = {
-        "ise_deg2_s": ise_deg2_s(t, e),
-        "normalized_ise_deg2": float(normalized_ise_deg2(t, e)),
-        "iae_deg_s": iae_deg_s(t, e),
-        "rms_error_deg": rms_error_deg(e),
-        "max_abs_error_deg": max_abs_error_deg(e),
-        "lag_s": lag_s(qd, q, dt_s),
-        "torque_max_nm": tmax, "torque_min_nm": tmin,
-        "torque_limit_nm": lim if math.isfinite(lim) else None,
-        "torque_max_pct_of_limit": pct(tmax), "torque_min_pct_of_limit": pct(tmin),
-        "saturated_ticks": int(np.count_nonzero(saturated)),
-        "angle_min_deg": float(q.min()), "angle_max_deg": float(q.max()),
-        "rom_min_deg": None, "rom_max_deg": None,
-        "rom_headroom_min_deg": None, "rom_headroom_max_deg": None,
+    square = np.square(e)
+    ise = np.trapezoid(square, t, axis=1)
+    columns = {
+        "ise_deg2_s": ise.tolist(),
+        "normalized_ise_deg2": (ise / (t[-1] - t[0])).tolist(),
+        "iae_deg_s": np.trapezoid(np.abs(e), t, axis=1).tolist(),
+        "rms_error_deg": np.sqrt(np.mean(square, axis=1)).tolist(),
+        "max_abs_error_deg": np.max(np.abs(e), axis=1).tolist(),
+        "lag_s": lags_s(qd, q, dt_s),
+        "torque_max_nm": tau.max(axis=1).tolist(), "torque_min_nm": tau.min(axis=1).tolist(),
+        "saturated_ticks": np.count_nonzero(sat, axis=1).tolist(),
+        "angle_min_deg": q.min(axis=1).tolist(), "angle_max_deg": q.max(axis=1).tolist(),
     }
+    lo = hi = None
     if rom_deg is not None:
         lo, hi = float(rom_deg[0]), float(rom_deg[1])
-        out |= {"rom_min_deg": lo, "rom_max_deg": hi,
-                "rom_headroom_min_deg": out["angle_min_deg"] - lo,
-                "rom_headroom_max_deg": hi - out["angle_max_deg"]}
+    out = []
+    for i, lim in enumerate(limits):
+        row = {k: v[i] for k, v in columns.items()}
+        finite = math.isfinite(lim)
+        out.append(row | {  # in docs/replay.md's order
+            "torque_limit_nm": lim if finite else None,
+            "torque_max_pct_of_limit": 100.0 * row["torque_max_nm"] / lim if finite else None,
+            "torque_min_pct_of_limit": 100.0 * row["torque_min_nm"] / lim if finite else None,
+            "saturated_ticks": row["saturated_ticks"],
+            "angle_min_deg": row["angle_min_deg"], "angle_max_deg": row["angle_max_deg"],
+            "rom_min_deg": lo, "rom_max_deg": hi,
+            "rom_headroom_min_deg": None if lo is None else row["angle_min_deg"] - lo,
+            "rom_headroom_max_deg": None if hi is None else hi - row["angle_max_deg"]})
     return out
 
 
@@ -249,18 +363,7 @@ def scores(result: ReplayResult, *, position_limits_rad=None) -> dict:
     t = result.time_s
     if t.size < 2:
         raise ValueError("scores need at least two ticks (the replay stopped at its first)")
-    qd = np.degrees(result.q_ref)
-    q = np.degrees(result.q)
-    joints = {}
-    for j, name in enumerate(JOINTS):
-        rom = None
-        if position_limits_rad is not None:
-            lo, hi = position_limits_rad[j]
-            rom = (math.degrees(lo), math.degrees(hi))
-        joints[name] = joint_scores(t, qd[:, j], q[:, j], result.tau[:, j],
-                                    result.saturated[:, j], dt_s=result.ts_s,
-                                    torque_limit_nm=float(result.torque_limits_nm[j]),
-                                    rom_deg=rom)
+    joints = joints_scores_many([result], position_limits_rad=position_limits_rad)[0]
     return {
         "schema": SCHEMA, "schema_version": SCHEMA_VERSION,
         "completed": result.completed,
@@ -272,3 +375,63 @@ def scores(result: ReplayResult, *, position_limits_rad=None) -> dict:
         "saturated_ticks_any_motor": int(np.count_nonzero(result.saturated.any(axis=1))),
         "controller_time": timing(result.compute_s, result.ts_s),
     } | ({} if result.realtime is None else {"realtime": result.realtime.summary()})
+
+
+def joints_scores_many(results, *, position_limits_rad=None) -> list[dict]:
+    """The ``joints`` of :func:`scores` for replays of one reference over the same ticks, at once.
+
+    Parameters
+    ----------
+    results : sequence of ReplayResult
+        Replays with the same tick times and desired angles (as the cases of one batch that
+        replayed equally many ticks), at least two ticks each.
+    position_limits_rad : three (min, max) pairs, optional
+        The range of motion per robot joint, rad, for the ``rom_*`` keys.
+
+    Returns
+    -------
+    list of dict
+        Per replay, ``{joint: joint_scores(...)}`` as :func:`scores` gives them.
+
+    Examples
+    --------
+    Two replays that trail a still reference by 1 and 2 degrees at the knee:
+
+    >>> import numpy as np
+    >>> t, held = np.arange(5) * 0.02, np.zeros((5, 3))
+    >>> runs = [ReplayResult(t, held, held, held + np.radians([0.0, d, 0.0]), held, held,
+    ...                      held > 0, np.zeros(5), 0.02, np.full(3, 100.0), 5, None)
+    ...         for d in (1.0, 2.0)]
+    >>> [round(j["knee"]["ise_deg2_s"], 9) for j in joints_scores_many(runs)]
+    [0.08, 0.32]
+    """
+    results = list(results)
+    if not results:
+        return []
+    first = results[0]
+    t, q_ref = first.time_s, first.q_ref
+    if t.size < 2:
+        raise ValueError("scores need at least two ticks (the replay stopped at its first)")
+    for r in results[1:]:
+        if (r.time_s.shape != t.shape or r.ts_s != first.ts_s or not np.array_equal(r.time_s, t)
+                or not np.array_equal(r.q_ref, q_ref)):
+            raise ValueError("joints_scores_many needs replays of one reference over the same "
+                             "ticks")
+    qd = np.degrees(q_ref)
+    q = np.degrees(np.stack([r.q for r in results]))
+    tau = np.stack([r.tau for r in results])
+    sat = np.stack([r.saturated for r in results])
+    limits = np.stack([np.asarray(r.torque_limits_nm, dtype=float) for r in results])
+    out: list[dict] = [{} for _ in results]
+    for j, name in enumerate(JOINTS):
+        rom = None
+        if position_limits_rad is not None:
+            lo, hi = position_limits_rad[j]
+            rom = (math.degrees(lo), math.degrees(hi))
+        column = joint_scores_many(t, qd[:, j], np.ascontiguousarray(q[:, :, j]),
+                                   np.ascontiguousarray(tau[:, :, j]),
+                                   np.ascontiguousarray(sat[:, :, j]), dt_s=first.ts_s,
+                                   torque_limits_nm=limits[:, j], rom_deg=rom)
+        for d, js in zip(out, column, strict=True):
+            d[name] = js
+    return out

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 
 import numpy as np
 
@@ -54,6 +55,7 @@ _GRID = np.linspace(-math.pi, math.pi, 181)  # q2, q3 every 2 degrees (M does no
 _RATE_MARGIN = 1.05  # the grid's maximum, with room for the maximum between grid points
 _Q2, _Q3 = (a.ravel() for a in np.meshgrid(_GRID, _GRID))
 _COS2, _COS3, _COS23 = np.cos(_Q2), np.cos(_Q3), np.cos(_Q2 + _Q3)
+_TOP = 8  # postures of largest trace whose eigenvalues bound the maximum from below
 
 
 @functools.lru_cache(maxsize=4096)
@@ -61,25 +63,59 @@ def _friction_rate(model: NukawaModel) -> float:
     kfr = np.sqrt(np.asarray(model.kfr))
     if not kfr.any():
         return 0.0
-    # S = K^1/2 M(q)^-1 K^1/2 on the grid, as six arrays (upper triangle), M from the
-    # kernel's constants (as kernel.accel builds it), inverted by the adjugate
+    # S = K^1/2 M(q)^-1 K^1/2 on the grid (upper triangle), M from the kernel's constants (as
+    # kernel.accel builds it) inverted by the adjugate; written into this thread's buffers (a
+    # fresh temporary per operation costs more in page faults than the arithmetic)
     A1, A2, A3, B12, B23, B13 = model.kernel_constants[:6]
-    b12, b23, b13 = B12 * _COS2, B23 * _COS3, B13 * _COS23
-    m33 = A3
-    m23 = A3 + b23
-    m13 = m23 + b13
-    m22 = m23 + A2 + b23
-    m12 = m22 + b12 + b13
-    m11 = m12 + A1 + b12 + b13
-    c11 = m22 * m33 - m23 * m23
-    c12 = m13 * m23 - m12 * m33
-    c13 = m12 * m23 - m13 * m22
-    det = m11 * c11 + m12 * c12 + m13 * c13
     k1, k2, k3 = (float(v) for v in kfr)
-    s = (k1 * k1 * c11 / det, k2 * k2 * (m11 * m33 - m13 * m13) / det,
-         k3 * k3 * (m11 * m22 - m12 * m12) / det, k1 * k2 * c12 / det, k1 * k3 * c13 / det,
-         k2 * k3 * (m12 * m13 - m11 * m23) / det)
-    return float(_largest_eigenvalue_sym3(*s).max()) * _RATE_MARGIN
+    b12, b23, b13, m11, m12, m13, m22, m23, c11, c12, c13, c33, det, s11, s22, s33, tmp = \
+        _buffers()
+    mul, add, sub, div = np.multiply, np.add, np.subtract, np.divide
+    mul(B12, _COS2, out=b12)
+    mul(B23, _COS3, out=b23)
+    mul(B13, _COS23, out=b13)
+    add(A3, b23, out=m23)                                     # m33 = A3
+    add(m23, b13, out=m13)
+    add(add(m23, A2, out=m22), b23, out=m22)
+    add(add(m22, b12, out=m12), b13, out=m12)
+    add(add(add(m12, A1, out=m11), b12, out=m11), b13, out=m11)
+    sub(mul(m22, A3, out=c11), mul(m23, m23, out=tmp), out=c11)
+    sub(mul(m13, m23, out=c12), mul(m12, A3, out=tmp), out=c12)
+    sub(mul(m12, m23, out=c13), mul(m13, m22, out=tmp), out=c13)
+    sub(mul(m11, m22, out=c33), mul(m12, m12, out=tmp), out=c33)
+    add(add(mul(m11, c11, out=det), mul(m12, c12, out=tmp), out=det), mul(m13, c13, out=tmp),
+        out=det)
+    div(mul(k1 * k1, c11, out=s11), det, out=s11)
+    div(mul(k2 * k2, sub(mul(m11, A3, out=s22), mul(m13, m13, out=tmp), out=s22), out=s22), det,
+        out=s22)
+    div(mul(k3 * k3, c33, out=s33), det, out=s33)
+
+    def eigenvalues(at=slice(None)):  # the largest eigenvalue of S at the postures ``at``
+        m_11, m_12, m_13, m_23, d = (v[at] for v in (m11, m12, m13, m23, det))
+        return _largest_eigenvalue_sym3(s11[at], s22[at], s33[at], k1 * k2 * c12[at] / d,
+                                        k1 * k3 * c13[at] / d,
+                                        k2 * k3 * (m_12 * m_13 - m_11 * m_23) / d)
+
+    if not ((m11 > 0).all() and (c33 > 0).all() and (det > 0).all()):
+        return float(eigenvalues().max()) * _RATE_MARGIN  # M(q) not positive definite somewhere
+    # M positive definite, S semi-definite: its largest eigenvalue is at most its trace. The
+    # largest eigenvalue at the postures of largest trace bounds the maximum from below, so only
+    # the postures whose trace reaches it can hold the maximum (a few per cent of the grid); the
+    # eigenvalues there are the whole grid's, element for element (the same operations).
+    trace = add(add(s11, s22, out=tmp), s33, out=tmp)
+    low = float(eigenvalues(np.argpartition(trace, -_TOP)[-_TOP:]).max())
+    return float(eigenvalues(np.flatnonzero(trace >= low - 1e-9 * abs(low))).max()) * _RATE_MARGIN
+
+
+_WORKSPACE = threading.local()
+
+
+def _buffers() -> np.ndarray:
+    """The calling thread's 17 arrays of one value per grid posture (:func:`_friction_rate`)."""
+    buffers = getattr(_WORKSPACE, "buffers", None)
+    if buffers is None:
+        buffers = _WORKSPACE.buffers = np.empty((17, _COS2.size))
+    return buffers
 
 
 def _largest_eigenvalue_sym3(a, b, c, x, y, z) -> np.ndarray:

@@ -47,7 +47,7 @@ import numpy as np
 
 from gonioflow.errors import GonioflowError
 from gonioflow.replay.loop import ReplayError
-from gonioflow.replay.scores import scores
+from gonioflow.replay.scores import joints_scores_many
 from gonioflow.replay.setup import controller_for, plant_model
 from gonioflow.replay.supervisor import (
     DEFAULT_MAX_SATURATED_S,
@@ -515,10 +515,12 @@ def run_task(task: SweepTask) -> list[dict]:
             results, failure = [None] * len(runnable), f"replay: {exc}"
         else:
             failure = None
-        for c, r in zip(runnable, results, strict=True):
+        scored = _scores_by_ticks(results, ref.position_limits_rad)
+        for c, r, sc in zip(runnable, results, scored, strict=True):
             try:
                 row = case_row(c, r, position_limits_rad=ref.position_limits_rad,
-                               failure=failure, reference_ticks=ticks, supervisor=sup)
+                               failure=failure, reference_ticks=ticks, supervisor=sup,
+                               joint_scores=sc)
             except (ValueError, ArithmeticError) as exc:  # a case's scores: record, go on
                 row = case_row(c, None, failure=f"scores: {exc}", reference_ticks=ticks)
             if task.keep_traces and r is not None:
@@ -527,9 +529,31 @@ def run_task(task: SweepTask) -> list[dict]:
     return [rows[c.case_id] for c in task.cases]
 
 
+def _scores_by_ticks(results, position_limits_rad) -> list[dict | None]:
+    """The joints' scores of a batch's results, at once for the cases of equal length.
+
+    None for a case not replayed or stopped at its first tick, and for the cases of a group
+    whose scores raise (:func:`case_row` then scores each alone, and records its failure).
+    """
+    out: list[dict | None] = [None] * len(results)
+    groups: dict[int, list[int]] = {}
+    for i, r in enumerate(results):
+        if r is not None and r.n_ticks >= 2:
+            groups.setdefault(r.n_ticks, []).append(i)
+    for members in groups.values():
+        try:
+            scored = joints_scores_many([results[i] for i in members],
+                                        position_limits_rad=position_limits_rad)
+        except (ValueError, ArithmeticError):
+            continue
+        for i, sc in zip(members, scored, strict=True):
+            out[i] = sc
+    return out
+
+
 def case_row(case: SweepCase, result, *, position_limits_rad=None,
              failure: str | None = None, reference_ticks: int = 0,
-             supervisor: Supervisor | None = None) -> dict:
+             supervisor: Supervisor | None = None, joint_scores: dict | None = None) -> dict:
     """The table row of a case: its axes, its outcome, its verdict and every score (NaN if none).
 
     The verdict is the one a single replay gets (:func:`gonioflow.replay.verdict.verdict`'s
@@ -541,7 +565,9 @@ def case_row(case: SweepCase, result, *, position_limits_rad=None,
     ``result`` is the case's :class:`~gonioflow.studies.batch_loop.BatchReplayResult` (its
     unclipped torques give ``*_torque_peak_pct_of_limit``), or None for a case that could not
     be replayed (``failure`` says why). A replay stopped at its first tick has no scores to
-    integrate: its row says ``stopped`` with the stop, and NaN scores.
+    integrate: its row says ``stopped`` with the stop, and NaN scores. ``joint_scores``: the
+    result's ``scores(...)["joints"]`` if already computed (as :func:`run_task` does for a
+    whole batch, :func:`~gonioflow.replay.scores.joints_scores_many`).
 
     Examples
     --------
@@ -584,12 +610,14 @@ def case_row(case: SweepCase, result, *, position_limits_rad=None,
     if result.n_ticks < 2:  # stopped at its first tick: nothing to integrate
         return row | no_scores | {
             "saturated_ticks_any_motor": int(np.count_nonzero(result.saturated.any(axis=1)))}
-    sc = scores(result, position_limits_rad=position_limits_rad)
+    if joint_scores is None:
+        joint_scores = joints_scores_many([result], position_limits_rad=position_limits_rad)[0]
+    peaks = np.abs(asked).max(axis=0).tolist()
     for i, j in enumerate(JOINTS):
-        js = sc["joints"][j]
-        peak = float(np.abs(asked[:, i]).max())
+        js = joint_scores[j]
+        peak = peaks[i]
         lim = js["torque_limit_nm"]
         js = js | {"torque_peak_pct_of_limit": None if lim is None else 100.0 * peak / lim}
         row |= {f"{j}_{k}": (nan if js[k] is None else js[k]) for k in JOINT_KEYS}
-    row["saturated_ticks_any_motor"] = sc["saturated_ticks_any_motor"]
+    row["saturated_ticks_any_motor"] = int(np.count_nonzero(result.saturated.any(axis=1)))
     return row

@@ -12,6 +12,11 @@ Next to them, measured in the same run and alternating with them, under the same
   preallocated buffers, TCP_NODELAY, nothing else;
 - the in-process replay (``SimPlant``, the compiled loop) of the same reference.
 
+A five-bar row likewise: 60 s of the knee exercise of ``bench/fivebar.py`` replayed tick by
+tick (``replay_fivebar_stepped``) against the same servers (``TcpFiveBarPlant``), next to the
+same stepped replay on an in-process ``FiveBarPlant``, compiled and on Python floats (the
+server's step before issue 17), and the compiled in-process loop (``replay_fivebar``).
+
 Targets (issue 17): over TCP, p99 under 200 us a tick and over 5000 ticks per second; the
 verdict is taken on the median of the runs. The 2-core machine is shared: a busy neighbour
 delays a wake-up by a scheduler slice (milliseconds), which shows in the p99 of every
@@ -39,6 +44,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from fivebar import TS_S as FIVEBAR_TS_S  # noqa: E402
+from fivebar import knee_reference  # noqa: E402
 from plant import smooth_reference  # noqa: E402
 
 P99_TARGET_US = 200.0
@@ -146,6 +153,22 @@ def tcp_replay(port: int, run, ts: float):
     return result, rtt, rtt.size / took
 
 
+def fivebar_tcp_replay(port: int, model, ref):
+    """The five-bar replay, tick by tick against the server at ``port``: as tcp_replay."""
+    from gonioflow.replay.tcp import TcpFiveBarPlant
+    from gonioflow.sim.fivebar_plant import replay_fivebar_stepped
+
+    plant = TcpFiveBarPlant("127.0.0.1", port, model, ts_s=FIVEBAR_TS_S, timeout_s=10)
+    try:
+        start = time.perf_counter()
+        result = replay_fivebar_stepped(plant, model, *ref, ts_s=FIVEBAR_TS_S)
+        took = time.perf_counter() - start
+    finally:
+        plant.close()
+    rtt = np.asarray(plant.round_trip_s)
+    return result, rtt, rtt.size / took
+
+
 def verdict(ok: bool) -> str:
     """``met`` or ``NOT met``."""
     return "met" if ok else "NOT met"
@@ -190,9 +213,34 @@ def main() -> None:
 
     local = run(SimPlant(model))  # compiles or loads the compiled loop
     sizes = (proto.TORQUE_FRAME.size, proto.STATE_FRAME.size)
-    raw = {"echo": ([], []), "process": ([], []), "thread": ([], [])}
+    raw = {"echo": ([], []), "process": ([], []), "thread": ([], []),
+           "fb process": ([], []), "fb thread": ([], [])}
     local_s, same = [], True
+
+    from gonioflow.sim.fivebar_model import FiveBarModel
+    from gonioflow.sim.fivebar_plant import FiveBarPlant, replay_fivebar, replay_fivebar_stepped
+
+    fb_model = FiveBarModel.table2(0.458, 0.386, 70.0)
+    fb_ref = knee_reference(fb_model, args.seconds)
+    fb_ticks = fb_ref[0].shape[0] - 1
+    fb_local = replay_fivebar(fb_model, *fb_ref, ts_s=FIVEBAR_TS_S)  # compiled, or loaded
+    fb_same = True
+    fb_s = {"loop": [], "numba": [], "python": []}
+
+    def fb_run(engine):
+        plant = FiveBarPlant(fb_model, fb_ref[0][0], ts_s=FIVEBAR_TS_S, engine=engine)
+        start = time.perf_counter()
+        r = replay_fivebar_stepped(plant, fb_model, *fb_ref, ts_s=FIVEBAR_TS_S, engine=engine)
+        fb_s[engine].append(time.perf_counter() - start)
+        return r
+
+    def fb_equal(r):
+        return r.lost is None and all(np.array_equal(getattr(fb_local, k), getattr(r, k))
+                                      for k in ("q", "dq", "tau", "saturated"))
+
     with plant_server() as port:
+        # the server's first five-bar session loads its compiled step: not timed
+        fivebar_tcp_replay(port, fb_model, [r[:3] for r in fb_ref])
         for _ in range(args.runs):
             rtt, rate = echo(n_ticks, *sizes)
             raw["echo"][0].append(rtt)
@@ -211,7 +259,21 @@ def main() -> None:
                     for k in ("q", "dq", "tau", "saturated"))
                 raw[where][0].append(rtt)
                 raw[where][1].append(rate)
+            start = time.perf_counter()
+            replay_fivebar(fb_model, *fb_ref, ts_s=FIVEBAR_TS_S)
+            fb_s["loop"].append(time.perf_counter() - start)
+            fb_same &= fb_equal(fb_run("numba")) and fb_equal(fb_run("python"))
+            for where, ctx in (("fb process", None), ("fb thread", thread_server)):
+                if ctx is None:
+                    remote, rtt, rate = fivebar_tcp_replay(port, fb_model, fb_ref)
+                else:
+                    with ctx() as tport:
+                        remote, rtt, rate = fivebar_tcp_replay(tport, fb_model, fb_ref)
+                fb_same &= fb_equal(remote)
+                raw[where][0].append(rtt)
+                raw[where][1].append(rate)
     floor, proc, thread = (figures(*raw[k]) for k in ("echo", "process", "thread"))
+    fb_proc, fb_thread = (figures(*raw[k]) for k in ("fb process", "fb thread"))
     load = ", ".join(f"{v:.2f}" for v in os.getloadavg())
     print(f"reference: {args.seconds:g} s smooth leg press, {n_ticks} ticks at Ts = {ts:g} s; "
           f"{args.runs} runs of each, alternating; load average {load}; traces over TCP "
@@ -228,6 +290,18 @@ def main() -> None:
           f"{verdict(proc['p99'] < P99_TARGET_US)}; > {TICKS_TARGET_PER_S:g} ticks/s: "
           f"{verdict(proc['rate'] > TICKS_TARGET_PER_S)} (the floor's p99: "
           f"{floor['p99']:.0f} us)")
+    print(f"five-bar: {args.seconds:g} s knee exercise, {fb_ticks} ticks at Ts = "
+          f"{FIVEBAR_TS_S:g} s; traces over TCP and stepped in process identical to "
+          f"replay_fivebar's: {fb_same}")
+    print(line("five-bar TCP replay, server in its own process", fb_proc)
+          + f"; {fb_proc['p50'] / floor['p50']:.1f}x the floor's p50")
+    print(line("five-bar TCP replay, server in a thread of this process", fb_thread))
+    for name, key in (("in-process loop (replay_fivebar, compiled)", "loop"),
+                      ("stepped on FiveBarPlant, compiled", "numba"),
+                      ("  baseline, stepped on FiveBarPlant, python engine", "python")):
+        best = min(fb_s[key])
+        print(f"five-bar {name}: best {best * 1e3:.1f} ms, {best / fb_ticks * 1e6:.2f} us a "
+              f"tick, {fb_ticks / best:.0f} ticks/s")
 
 
 if __name__ == "__main__":

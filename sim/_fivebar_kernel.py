@@ -18,6 +18,12 @@ installed, :func:`terms_numba` (compiled on first use). The derivation is in
 
 The parameter tuple ``P`` is :func:`pack`'s.
 
+The replay plant of :mod:`gonioflow.sim.fivebar_plant` is here too, on top of the kernel:
+the accelerations, the RK4 period under a held torque, the computed-torque law at a tick, the
+replay loop and one period on a state array (``FiveBarPlant.step``), one source built on
+Python floats (:data:`FLOAT`) and compiled by numba (:func:`compiled`, cached), bit for bit
+the same.
+
 Examples
 --------
 >>> import math
@@ -43,6 +49,8 @@ OUT = ("M11", "M12", "M22", "h1", "h2", "G1", "G2", "U", "q3", "q4", "dq3", "dq4
        "rho2", "drho1", "drho2", "s34", "sr2", "xe", "ye", "Je11", "Je12", "Je21", "Je22",
        "aex", "aey")
 IDX = {name: i for i, name in enumerate(OUT)}
+#: Length of :func:`pack`'s tuple.
+P_SIZE = 28
 
 
 def pack(link_lengths, l5, thigh, leg, hip_x, branch, link_masses, link_centroids,
@@ -52,8 +60,8 @@ def pack(link_lengths, l5, thigh, leg, hip_x, branch, link_masses, link_centroid
     Examples
     --------
     >>> len(pack((1, 1, 1, 1), 1, 1, 1, 1, 1, (1,) * 4, (0.5,) * 4, (0.1,) * 4, (1, 1),
-    ...          (0.5, 0.5), (0.1, 0.1), 9.8))
-    28
+    ...          (0.5, 0.5), (0.1, 0.1), 9.8)) == P_SIZE
+    True
     """
     vals = (*link_lengths, l5, thigh, leg, hip_x, branch, *link_masses, *seg_masses,
             *link_centroids, *seg_centroids, *link_inertias, *seg_inertias, g)
@@ -226,6 +234,147 @@ terms_float = _build({"_cos": math.cos, "_sin": math.sin, "_sqrt": math.sqrt,
 terms_array = _build({"_cos": np.cos, "_sin": np.sin, "_sqrt": np.sqrt, "_atan2": np.arctan2,
                       "_acos": np.arccos, "_clip1": lambda x: np.clip(x, -1.0, 1.0)})
 
+
+# ------------------------------------------------------------------ the plant and its control
+# One source for the replay plant of gonioflow.sim.fivebar_plant: the accelerations, the RK4
+# period under a held torque, the computed-torque law at a tick, the replay loop (law, then
+# period, tick after tick) and one period on a state array (FiveBarPlant.step). Built twice
+# by _chain: on Python floats (_terms_safe) and compiled by numba (compiled()). The compiled
+# code lives in this one file on purpose: numba's cache is invalidated when the source file
+# of a function changes, not when a function it calls in another file does.
+
+
+def _accel(P, b1, b2, q1, q2, d1, d2, t1, t2, s_min):  # noqa: N803
+    """The plant's accelerations under t1, t2 and friction b; whether the state is regular."""
+    o = _terms(P, q1, q2, d1, d2, True)
+    ok = abs(o[16]) >= s_min and o[17] >= s_min
+    r1 = t1 - b1 * d1 - o[3] - o[5]
+    r2 = t2 - b2 * d2 - o[4] - o[6]
+    det = o[0] * o[2] - o[1] * o[1]
+    return (o[2] * r1 - o[1] * r2) / det, (o[0] * r2 - o[1] * r1) / det, ok
+
+
+def _period(P, b1, b2, q1, q2, d1, d2, t1, t2, h, nsub, s_min):  # noqa: N803
+    """``nsub`` RK4 steps of ``h`` s under t1, t2 held: (q1, q2, d1, d2, regular)."""
+    hh = 0.5 * h
+    for _ in range(nsub):
+        a1, a2, ok1 = _accel(P, b1, b2, q1, q2, d1, d2, t1, t2, s_min)
+        x1, x2, y1, y2 = q1 + hh * d1, q2 + hh * d2, d1 + hh * a1, d2 + hh * a2
+        b_1, b_2, ok2 = _accel(P, b1, b2, x1, x2, y1, y2, t1, t2, s_min)
+        z1, z2, w1, w2 = q1 + hh * y1, q2 + hh * y2, d1 + hh * b_1, d2 + hh * b_2
+        c_1, c_2, ok3 = _accel(P, b1, b2, z1, z2, w1, w2, t1, t2, s_min)
+        e1, e2, f1, f2 = q1 + h * w1, q2 + h * w2, d1 + h * c_1, d2 + h * c_2
+        g_1, g_2, ok4 = _accel(P, b1, b2, e1, e2, f1, f2, t1, t2, s_min)
+        if not (ok1 and ok2 and ok3 and ok4):
+            return q1, q2, d1, d2, False
+        q1 += h / 6.0 * (d1 + 2.0 * y1 + 2.0 * w1 + f1)
+        q2 += h / 6.0 * (d2 + 2.0 * y2 + 2.0 * w2 + f2)
+        d1 += h / 6.0 * (a1 + 2.0 * b_1 + 2.0 * c_1 + g_1)
+        d2 += h / 6.0 * (a2 + 2.0 * b_2 + 2.0 * c_2 + g_2)
+    return q1, q2, d1, d2, True
+
+
+def _clamp(t, lim):
+    """``t`` saturated at +-lim; whether it was."""
+    if t > lim:
+        return lim, True
+    if t < -lim:
+        return -lim, True
+    return t, False
+
+
+def _law(Pc, kp, kd, lim, flags, ffc, qr, dqr, ddqr, k, q1, q2, d1, d2, s_min,  # noqa: N803
+         out_tau, out_req, out_sat):
+    """The law at tick k on the state: row k of out_tau, out_req, out_sat; False if singular."""
+    o = _terms(Pc, q1, q2, d1, d2, True)
+    if not (abs(o[16]) >= s_min and o[17] >= s_min):
+        return False
+    t1 = 0.0
+    t2 = 0.0
+    if flags[0] == 1:
+        u1 = ddqr[k, 0] + kp[0] * (qr[k, 0] - q1) + kd[0] * (dqr[k, 0] - d1)
+        u2 = ddqr[k, 1] + kp[1] * (qr[k, 1] - q2) + kd[1] * (dqr[k, 1] - d2)
+        t1 += o[0] * u1 + o[1] * u2
+        t2 += o[1] * u1 + o[2] * u2
+    elif flags[0] == 2:
+        t1 += o[0] * ddqr[k, 0] + o[1] * ddqr[k, 1]
+        t2 += o[1] * ddqr[k, 0] + o[2] * ddqr[k, 1]
+    if flags[1] == 1:
+        t1 += o[3]
+        t2 += o[4]
+    if flags[2] == 1:
+        t1 += o[5]
+        t2 += o[6]
+    t1 += ffc[0] * d1
+    t2 += ffc[1] * d2
+    out_req[k, 0] = t1
+    out_req[k, 1] = t2
+    out_tau[k, 0], out_sat[k, 0] = _clamp(t1, lim[0])
+    out_tau[k, 1], out_sat[k, 1] = _clamp(t2, lim[1])
+    return True
+
+
+def _loop(P, Pc, fr, kp, kd, lim, flags, ffc, qr, dqr, ddqr, state, h, nsub,  # noqa: N803
+          s_min, out_s, out_tau, out_req, out_sat):
+    """Periods 0..N-1: the law at each tick, then the period; (stop tick, why) or (-1, 0)."""
+    q1, q2, d1, d2 = state[0], state[1], state[2], state[3]
+    out_s[0, 0] = q1
+    out_s[0, 1] = q2
+    out_s[0, 2] = d1
+    out_s[0, 3] = d2
+    for k in range(qr.shape[0] - 1):
+        if not _law(Pc, kp, kd, lim, flags, ffc, qr, dqr, ddqr, k, q1, q2, d1, d2, s_min,
+                    out_tau, out_req, out_sat):
+            return k, 1
+        q1, q2, d1, d2, ok = _period(P, fr[0], fr[1], q1, q2, d1, d2, out_tau[k, 0],
+                                     out_tau[k, 1], h, nsub, s_min)
+        if not ok:
+            return k, 2
+        out_s[k + 1, 0] = q1
+        out_s[k + 1, 1] = q2
+        out_s[k + 1, 2] = d1
+        out_s[k + 1, 3] = d2
+    return -1, 0
+
+
+def _step(P, fr, state, t1, t2, h, nsub, s_min):  # noqa: N803
+    """One period on ``state`` (4,) in place; False (state untouched) if it met a singularity."""
+    q1, q2, d1, d2, ok = _period(P, fr[0], fr[1], state[0], state[1], state[2], state[3], t1,
+                                 t2, h, nsub, s_min)
+    if ok:
+        state[0] = q1
+        state[1] = q2
+        state[2] = d1
+        state[3] = d2
+    return ok
+
+
+_SINGULAR = (math.nan,) * len(OUT)
+
+
+def _terms_safe(P, q1, q2, d1, d2, with_leg):  # noqa: N803
+    """The float kernel, with a division by zero (an exact singularity) as NaNs."""
+    try:
+        return terms_float(P, q1, q2, d1, d2, with_leg)
+    except (ZeroDivisionError, ValueError):
+        return _SINGULAR
+
+
+#: The plant's functions, called by name from one another, in the order they are built.
+_CHAIN = ("_accel", "_period", "_clamp", "_law", "_loop", "_step")
+
+
+def _chain(terms, wrap) -> dict:
+    """:data:`_CHAIN` built on ``terms``, each ``wrap``-ped (numba.njit, or as is)."""
+    built = {"_terms": terms}
+    for name in _CHAIN:
+        fn = globals()[name]
+        built[name] = wrap(types.FunctionType(fn.__code__, {**globals(), **built}, name))
+    return {name.lstrip("_"): fn for name, fn in built.items()}
+
+
+#: The plant on Python floats: ``FLOAT["loop"]``, ``FLOAT["law"]``, ``FLOAT["step"]``, ...
+FLOAT = _chain(_terms_safe, lambda fn: fn)
 _NUMBA: dict = {}
 
 
@@ -244,19 +393,41 @@ def numba_available() -> bool:
     return True
 
 
+def compiled() -> dict:
+    """:data:`FLOAT`'s functions compiled by numba (``error_model='numpy'``), once a process.
+
+    Cached by numba in ``__pycache__`` next to this file (compiled in every process, with no
+    cache, where no cache directory is writable): the first time about 10 s on a 2-core
+    machine, later processes load it in well under a second. A singular state gives inf or
+    NaN here where the float build raises, caught: both report it as not regular.
+
+    Examples
+    --------
+    >>> sorted(compiled()) if numba_available() else ['accel', 'clamp', 'law', 'loop',
+    ...                                                'period', 'step', 'terms']
+    ['accel', 'clamp', 'law', 'loop', 'period', 'step', 'terms']
+    """
+    if not _NUMBA:
+        import numba
+
+        def jit(fn):
+            try:
+                return numba.njit(cache=True, error_model="numpy")(fn)
+            except RuntimeError:  # numba: "cannot cache function ...: no locator available"
+                return numba.njit(error_model="numpy")(fn)
+
+        terms = jit(_build({"_cos": math.cos, "_sin": math.sin, "_sqrt": math.sqrt,
+                            "_atan2": math.atan2, "_acos": math.acos, "_clip1": jit(_clip1)}))
+        _NUMBA.update(_chain(terms, jit))
+    return _NUMBA
+
+
 def terms_numba():
-    """The kernel compiled by numba (cached per process; ``error_model='numpy'``).
+    """The kernel compiled by numba (cached; ``error_model='numpy'``).
 
     Examples
     --------
     >>> callable(terms_numba()) if numba_available() else True
     True
     """
-    if "terms" not in _NUMBA:
-        import numba
-
-        clip = numba.njit(cache=False)(_clip1)
-        fn = _build({"_cos": math.cos, "_sin": math.sin, "_sqrt": math.sqrt,
-                     "_atan2": math.atan2, "_acos": math.acos, "_clip1": clip})
-        _NUMBA["terms"] = numba.njit(error_model="numpy", cache=False)(fn)
-    return _NUMBA["terms"]
+    return compiled()["terms"]

@@ -15,7 +15,8 @@ controller's model may differ from the plant (:meth:`FiveBarModel.with_params`).
 :func:`replay_fivebar` runs a whole reference (pure computation, arrays in and out; compiled
 by numba when it is installed, ``engine="python"`` otherwise, the same arithmetic) and stops,
 saying when and why, if the plant comes within ``min_singular_deg`` of a singularity.
-:class:`FiveBarPlant` is the same plant one period at a time (what a TCP plant server holds).
+:class:`FiveBarPlant` is the same plant one period at a time (what a TCP plant server holds),
+stepped by the loop's own period code (:mod:`gonioflow.sim._fivebar_kernel`, compiled too).
 :func:`supervise` and :func:`replay_scores` give the margins, torque and tracking checks.
 
 Examples
@@ -32,7 +33,6 @@ Examples
 from __future__ import annotations
 
 import math
-import types
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -56,123 +56,13 @@ STOP_REASONS = {1: "the controller's model is singular at the measured state",
                 2: "the plant reached a singularity (parallel, or the knee straight or folded)"}
 
 
-# the kernel the loops call; each build below binds its own (python floats or numba)
-_terms = _k.terms_float
-
-
-def _accel(P, b1, b2,  # noqa: N803
-            q1, q2, d1, d2, t1, t2, s_min):
-    o = _terms(P, q1, q2, d1, d2, True)
-    ok = abs(o[16]) >= s_min and o[17] >= s_min
-    r1 = t1 - b1 * d1 - o[3] - o[5]
-    r2 = t2 - b2 * d2 - o[4] - o[6]
-    det = o[0] * o[2] - o[1] * o[1]
-    return (o[2] * r1 - o[1] * r2) / det, (o[0] * r2 - o[1] * r1) / det, ok
-
-
-def _loop(P, Pc, fr,  # noqa: N803
-           kp, kd, lim, flags, ffc, qr, dqr, ddqr, state, h, nsub, s_min, out_s,
-          out_tau, out_req, out_sat):
-    """Periods 0..N-1: the law at each tick, then nsub RK4 steps; returns the stop (or -1)."""
-    q1, q2, d1, d2 = state[0], state[1], state[2], state[3]
-    b1, b2 = fr[0], fr[1]
-    hh = 0.5 * h
-    n = qr.shape[0] - 1
-    out_s[0, 0] = q1
-    out_s[0, 1] = q2
-    out_s[0, 2] = d1
-    out_s[0, 3] = d2
-    for k in range(n):
-        o = _terms(Pc, q1, q2, d1, d2, True)
-        if not (abs(o[16]) >= s_min and o[17] >= s_min):
-            return k, 1
-        t1 = 0.0
-        t2 = 0.0
-        if flags[0] == 1:
-            u1 = ddqr[k, 0] + kp[0] * (qr[k, 0] - q1) + kd[0] * (dqr[k, 0] - d1)
-            u2 = ddqr[k, 1] + kp[1] * (qr[k, 1] - q2) + kd[1] * (dqr[k, 1] - d2)
-            t1 += o[0] * u1 + o[1] * u2
-            t2 += o[1] * u1 + o[2] * u2
-        elif flags[0] == 2:
-            t1 += o[0] * ddqr[k, 0] + o[1] * ddqr[k, 1]
-            t2 += o[1] * ddqr[k, 0] + o[2] * ddqr[k, 1]
-        if flags[1] == 1:
-            t1 += o[3]
-            t2 += o[4]
-        if flags[2] == 1:
-            t1 += o[5]
-            t2 += o[6]
-        t1 += ffc[0] * d1
-        t2 += ffc[1] * d2
-        out_req[k, 0] = t1
-        out_req[k, 1] = t2
-        if t1 > lim[0]:
-            t1 = lim[0]
-            out_sat[k, 0] = True
-        elif t1 < -lim[0]:
-            t1 = -lim[0]
-            out_sat[k, 0] = True
-        if t2 > lim[1]:
-            t2 = lim[1]
-            out_sat[k, 1] = True
-        elif t2 < -lim[1]:
-            t2 = -lim[1]
-            out_sat[k, 1] = True
-        out_tau[k, 0] = t1
-        out_tau[k, 1] = t2
-        for _ in range(nsub):
-            a1, a2, ok1 = _accel(P, b1, b2, q1, q2, d1, d2, t1, t2, s_min)
-            x1, x2, y1, y2 = q1 + hh * d1, q2 + hh * d2, d1 + hh * a1, d2 + hh * a2
-            b_1, b_2, ok2 = _accel(P, b1, b2, x1, x2, y1, y2, t1, t2, s_min)
-            z1, z2, w1, w2 = q1 + hh * y1, q2 + hh * y2, d1 + hh * b_1, d2 + hh * b_2
-            c_1, c_2, ok3 = _accel(P, b1, b2, z1, z2, w1, w2, t1, t2, s_min)
-            e1, e2, f1, f2 = q1 + h * w1, q2 + h * w2, d1 + h * c_1, d2 + h * c_2
-            g_1, g_2, ok4 = _accel(P, b1, b2, e1, e2, f1, f2, t1, t2, s_min)
-            if not (ok1 and ok2 and ok3 and ok4):
-                return k, 2
-            q1 += h / 6.0 * (d1 + 2.0 * y1 + 2.0 * w1 + f1)
-            q2 += h / 6.0 * (d2 + 2.0 * y2 + 2.0 * w2 + f2)
-            d1 += h / 6.0 * (a1 + 2.0 * b_1 + 2.0 * c_1 + g_1)
-            d2 += h / 6.0 * (a2 + 2.0 * b_2 + 2.0 * c_2 + g_2)
-        out_s[k + 1, 0] = q1
-        out_s[k + 1, 1] = q2
-        out_s[k + 1, 2] = d1
-        out_s[k + 1, 3] = d2
-    return -1, 0
-
-
-def _build(fn, terms):
-    g = {**globals(), "_terms": terms}
-    return types.FunctionType(fn.__code__, g, fn.__name__)
-
-
-_SINGULAR = (math.nan,) * len(_k.OUT)
-
-
-def _terms_safe(P, q1, q2, d1, d2, with_leg):  # noqa: N803
-    """The float kernel, with a division by zero (an exact singularity) as NaNs."""
-    try:
-        return _k.terms_float(P, q1, q2, d1, d2, with_leg)
-    except (ZeroDivisionError, ValueError):
-        return _SINGULAR
-
-
-_accel_py = _build(_accel, _terms_safe)
-_loop_py = types.FunctionType(_loop.__code__, {**globals(), "_terms": _terms_safe,
-                                               "_accel": _accel_py}, "_loop")
-_COMPILED: dict = {}
-
-
-def _loop_numba():
-    if "loop" not in _COMPILED:
-        import numba
-
-        terms = _k.terms_numba()
-        acc = numba.njit(error_model="numpy")(_build(_accel, terms))
-        fn = types.FunctionType(_loop.__code__, {**globals(), "_terms": terms, "_accel": acc},
-                                "_loop")
-        _COMPILED["loop"] = numba.njit(error_model="numpy")(fn)
-    return _COMPILED["loop"]
+def _engine(engine: str) -> dict:
+    """The kernel's functions for ``engine`` ("auto", "numba" or "python")."""
+    if engine == "auto":
+        engine = "numba" if _k.numba_available() else "python"
+    if engine not in ("numba", "python"):
+        raise SimInputError(f"engine must be 'auto', 'numba' or 'python', got {engine!r}")
+    return _k.compiled() if engine == "numba" else _k.FLOAT
 
 
 @dataclass(frozen=True, eq=False)
@@ -317,17 +207,13 @@ def replay_fivebar(model: FiveBarModel, q_ref, dq_ref, ddq_ref, *,
     if s0.shape != (4,) or not np.isfinite(s0).all():
         raise SimInputError("q0 and dq0 must be two finite numbers each")
     model.inverse_dynamics(s0[:2], s0[2:], np.zeros(2))  # refuses a bad initial state
-    if engine == "auto":
-        engine = "numba" if _k.numba_available() else "python"
-    if engine not in ("numba", "python"):
-        raise SimInputError(f"engine must be 'auto', 'numba' or 'python', got {engine!r}")
-    loop = _loop_numba() if engine == "numba" else _loop_py
+    loop = _engine(engine)["loop"]
     n = refs[0].shape[0] - 1
     out_s = np.zeros((n + 1, 4))
     out_tau = np.zeros((n, 2))
     out_req = np.zeros((n, 2))
     out_sat = np.zeros((n, 2), dtype=np.bool_)
-    s_min = math.sin(math.radians(model.min_singular_deg))
+    s_min = _s_min(model)
     stop, why = loop(model._P, cm._P, np.asarray(model.friction_nms_rad), kp2, kd2, lim, flags,
                      ffc, refs[0], refs[1], refs[2], s0, ts_s / substeps, int(substeps), s_min,
                      out_s, out_tau, out_req, out_sat)
@@ -360,24 +246,62 @@ class StepPlant(Protocol):
 class FiveBarPlant:
     """The device one period at a time: hold a torque over ``Ts`` (RK4, ``substeps``).
 
+    Each step is the period of :func:`replay_fivebar`'s loop (the same code: compiled by
+    numba with ``engine`` "auto" or "numba", on Python floats with "python") on a state array
+    made once, so a replay stepped here gives that loop's states to the bit.
+
     Examples
     --------
     >>> from gonioflow.sim.fivebar_model import FiveBarModel
     >>> m = FiveBarModel.table2(0.458, 0.386, 70.0)
     >>> q = m.actuated_from_heel(0.6, 0.3)[0][0]
-    >>> plant = FiveBarPlant(m, q)
+    >>> plant = FiveBarPlant(m, q, engine="python")
     >>> s = plant.step(m.gravity(q))
     >>> bool(np.abs(s[:2] - q).max() < 1e-12)
     True
     """
 
     def __init__(self, model: FiveBarModel, q0, dq0=(0.0, 0.0), *, ts_s: float = DEFAULT_TS_S,
-                 substeps: int = DEFAULT_SUBSTEPS) -> None:
+                 substeps: int = DEFAULT_SUBSTEPS, engine: str = "auto") -> None:
         model.inverse_dynamics(q0, dq0, np.zeros(2))
+        if not (isinstance(substeps, int | np.integer) and substeps >= 1):
+            raise SimInputError(f"substeps must be an integer >= 1, got {substeps!r}")
         self.model = model
         self.ts_s = float(ts_s)
         self.substeps = int(substeps)
-        self.state = np.array([*np.asarray(q0, float), *np.asarray(dq0, float)])
+        self._step = _engine(engine)["step"]
+        self._P = model._P
+        self._fr = np.array(model.friction_nms_rad, dtype=float)
+        self._h = self.ts_s / self.substeps
+        self._s_min = _s_min(model)
+        self._s = np.array([*np.asarray(q0, float), *np.asarray(dq0, float)])
+
+    @staticmethod
+    def warm_up(engine: str = "auto") -> None:
+        """Load the step's compiled code from numba's cache (compile it, ~2.5 s, the first time).
+
+        What a plant server calls before it listens, so that no session's first period waits
+        for it (later plants in the process find it loaded).
+
+        Examples
+        --------
+        >>> FiveBarPlant.warm_up("python")   # nothing to compile on floats
+        """
+        _engine(engine)["step"]((1.0,) * _k.P_SIZE, np.zeros(2), np.zeros(4), 0.0, 0.0, 1.0, 0,
+                                1.0)
+
+    @property
+    def state(self) -> np.ndarray:
+        """The state ``(Q1, Q2, Q1', Q2')`` (a copy).
+
+        Examples
+        --------
+        >>> from gonioflow.sim.fivebar_model import FiveBarModel
+        >>> m = FiveBarModel.table2(0.458, 0.386, 70.0)
+        >>> FiveBarPlant(m, m.actuated_from_heel(0.6, 0.3)[0][0], engine="python").state.shape
+        (4,)
+        """
+        return self._s.copy()
 
     def start(self, q0, dq0) -> np.ndarray:
         """Put the device at ``q0, dq0`` (refused as the constructor does); the state.
@@ -387,12 +311,12 @@ class FiveBarPlant:
         >>> from gonioflow.sim.fivebar_model import FiveBarModel
         >>> m = FiveBarModel.table2(0.458, 0.386, 70.0)
         >>> q = m.actuated_from_heel(0.6, 0.3)[0][0]
-        >>> FiveBarPlant(m, q).start(q, (0.1, 0.0))[2]
+        >>> FiveBarPlant(m, q, engine="python").start(q, (0.1, 0.0))[2]
         np.float64(0.1)
         """
         self.model.inverse_dynamics(q0, dq0, np.zeros(2))
-        self.state = np.array([*np.asarray(q0, float), *np.asarray(dq0, float)])
-        return self.state.copy()
+        self._s[:] = [*np.asarray(q0, float), *np.asarray(dq0, float)]
+        return self._s.copy()
 
     def step(self, tau) -> np.ndarray:
         """Advance one period under ``tau`` (N m, held); returns (Q1, Q2, Q1', Q2').
@@ -406,50 +330,52 @@ class FiveBarPlant:
         --------
         >>> from gonioflow.sim.fivebar_model import FiveBarModel
         >>> m = FiveBarModel.table2(0.458, 0.386, 70.0)
-        >>> plant = FiveBarPlant(m, m.actuated_from_heel(0.6, 0.3)[0][0])
+        >>> plant = FiveBarPlant(m, m.actuated_from_heel(0.6, 0.3)[0][0], engine="python")
         >>> plant.step([0.0, 0.0]).shape
         (4,)
         """
-        tau = np.asarray(tau, dtype=float)
-        if tau.shape != (2,) or not np.isfinite(tau).all():
-            raise SimInputError(f"tau must be two finite numbers, got {tau!r}")
-        m = self.model
-        q_ref = np.tile(self.state[:2], (2, 1))
-        res = _one_period(m, self.state, tau, self.ts_s, self.substeps)
-        if res is None:
+        t = np.asarray(tau, dtype=float)
+        if t.shape != (2,):
+            raise SimInputError(f"tau must be two finite numbers, got {t!r}")
+        t1, t2 = t.tolist()
+        if not (math.isfinite(t1) and math.isfinite(t2)):
+            raise SimInputError(f"tau must be two finite numbers, got {t!r}")
+        if not self._step(self._P, self._fr, self._s, t1, t2, self._h, self.substeps,
+                          self._s_min):
             raise SimInputError("the device reached a singularity (parallel, or the knee "
-                                f"straight or folded) within this period from {q_ref[0]}")
-        self.state = res
-        return res.copy()
+                                f"straight or folded) within this period from {self._s[:2]}")
+        return self._s.copy()
 
 
 def replay_fivebar_stepped(plant: StepPlant, model: FiveBarModel, q_ref, dq_ref, ddq_ref, *,
                            controller_model: FiveBarModel | None = None, mode: str = "full",
                            kp=TABLE1_KP, td_s=TABLE1_TD_S, ts_s: float = DEFAULT_TS_S,
                            torque_limits_nm=None, friction_compensation: bool = False,
-                           q0=None, dq0=None) -> FiveBarReplay:
+                           q0=None, dq0=None, engine: str = "auto") -> FiveBarReplay:
     """:func:`replay_fivebar`'s closed loop, one period at a time on ``plant``.
 
-    The same law (the very code of :func:`replay_fivebar`'s loop, with no integration) at
-    each tick, then ``plant.step``: against ``FiveBarPlant(model, ..., ts_s, substeps)``, or
-    the same device in a plant server (:class:`gonioflow.replay.tcp.TcpFiveBarPlant`), the
-    result is :func:`replay_fivebar`'s to the bit. ``model`` is the plant's (its
-    singularity margin, its torque limits unless ``torque_limits_nm``); a singularity stops
-    the run as there; a plant lost (a ``ConnectionError`` from ``step``) stops it with the
-    error in :attr:`FiveBarReplay.lost`, every state the plant gave kept.
+    The same law (the very code of :func:`replay_fivebar`'s loop, compiled or on floats by
+    ``engine`` as there) at each tick, then ``plant.step``: against ``FiveBarPlant(model, ...,
+    ts_s, substeps)``, or the same device in a plant server
+    (:class:`gonioflow.replay.tcp.TcpFiveBarPlant`), the result is :func:`replay_fivebar`'s
+    to the bit. ``model`` is the plant's (its singularity margin, its torque limits unless
+    ``torque_limits_nm``); a singularity stops the run as there; a plant lost (a
+    ``ConnectionError`` from ``step``) stops it with the error in
+    :attr:`FiveBarReplay.lost`, every state the plant gave kept.
 
     Examples
     --------
     >>> from gonioflow.sim.fivebar_model import FiveBarModel
     >>> m = FiveBarModel.table2(0.458, 0.386, 70.0)
     >>> q, dq, ddq = m.actuated_from_heel(np.full(11, 0.6), np.full(11, 0.3))
-    >>> a = replay_fivebar_stepped(FiveBarPlant(m, q[0]), m, q, dq, ddq)
+    >>> a = replay_fivebar_stepped(FiveBarPlant(m, q[0]), m, q, dq, ddq)   # compiled
     >>> b = replay_fivebar(m, q, dq, ddq, engine="python")
     >>> bool(np.array_equal(a.q, b.q) and np.array_equal(a.tau, b.tau))
     True
     """
     cm, kp2, kd2, lim, flags, ffc = _plan(model, controller_model, mode, kp, td_s, ts_s,
                                           torque_limits_nm, friction_compensation)
+    law = _engine(engine)["law"]
     refs = [np.ascontiguousarray(np.asarray(a, dtype=float)) for a in (q_ref, dq_ref, ddq_ref)]
     if any(r.ndim != 2 or r.shape[1] != 2 or r.shape[0] < 2 for r in refs) or len(
             {r.shape for r in refs}) != 1 or not all(np.isfinite(r).all() for r in refs):
@@ -463,20 +389,19 @@ def replay_fivebar_stepped(plant: StepPlant, model: FiveBarModel, q_ref, dq_ref,
     out_tau = np.zeros((n, 2))
     out_req = np.zeros((n, 2))
     out_sat = np.zeros((n, 2), dtype=np.bool_)
-    s_min = math.sin(math.radians(model.min_singular_deg))
+    s_min = _s_min(model)
+    Pc, qr, dqr, ddqr = cm._P, refs[0], refs[1], refs[2]  # noqa: N806
+    # the law compiled (or loaded) before the plant's session opens: its deadlines run from it
+    law(Pc, kp2, kd2, lim, flags, ffc, qr, dqr, ddqr, 0, *s0.tolist(), s_min, np.zeros((1, 2)),
+        np.zeros((1, 2)), np.zeros((1, 2), dtype=np.bool_))
     state = np.asarray(plant.start(s0[:2], s0[2:]), dtype=float)
     out_s[0] = state
-    fr = np.asarray(model.friction_nms_rad)
     stop, why, lost = -1, 0, None
-    row_s = np.zeros((2, 4))
     for k in range(n):
-        # the law of tick k: the loop's own code over one period with no Runge-Kutta step
-        rows = slice(k, k + 2)
-        s_k, w = _loop_py(model._P, cm._P, fr, kp2, kd2, lim, flags, ffc, refs[0][rows],
-                          refs[1][rows], refs[2][rows], state, ts_s, 0, s_min, row_s,
-                          out_tau[k:k + 1], out_req[k:k + 1], out_sat[k:k + 1])
-        if s_k >= 0:
-            stop, why = k, int(w)
+        q1, q2, d1, d2 = state.tolist()
+        if not law(Pc, kp2, kd2, lim, flags, ffc, qr, dqr, ddqr, k, q1, q2, d1, d2, s_min,
+                   out_tau, out_req, out_sat):
+            stop, why = k, 1
             break
         try:
             state = np.asarray(plant.step(out_tau[k]), dtype=float)
@@ -497,29 +422,9 @@ def replay_fivebar_stepped(plant: StepPlant, model: FiveBarModel, q_ref, dq_ref,
                          else STOP_REASONS[why], model=model, lost=lost)
 
 
-def _one_period(model, state, tau, ts_s, substeps):
-    s_min = math.sin(math.radians(model.min_singular_deg))
-    q1, q2, d1, d2 = (float(v) for v in state)
-    t1, t2 = float(tau[0]), float(tau[1])
-    b1, b2 = model.friction_nms_rad
-    h = ts_s / substeps
-    hh = 0.5 * h
-    P = model._P
-    for _ in range(substeps):
-        a1, a2, ok1 = _accel_py(P, b1, b2, q1, q2, d1, d2, t1, t2, s_min)
-        x1, x2, y1, y2 = q1 + hh * d1, q2 + hh * d2, d1 + hh * a1, d2 + hh * a2
-        b_1, b_2, ok2 = _accel_py(P, b1, b2, x1, x2, y1, y2, t1, t2, s_min)
-        z1, z2, w1, w2 = q1 + hh * y1, q2 + hh * y2, d1 + hh * b_1, d2 + hh * b_2
-        c_1, c_2, ok3 = _accel_py(P, b1, b2, z1, z2, w1, w2, t1, t2, s_min)
-        e1, e2, f1, f2 = q1 + h * w1, q2 + h * w2, d1 + h * c_1, d2 + h * c_2
-        g_1, g_2, ok4 = _accel_py(P, b1, b2, e1, e2, f1, f2, t1, t2, s_min)
-        if not (ok1 and ok2 and ok3 and ok4):
-            return None
-        q1 += h / 6.0 * (d1 + 2.0 * y1 + 2.0 * w1 + f1)
-        q2 += h / 6.0 * (d2 + 2.0 * y2 + 2.0 * w2 + f2)
-        d1 += h / 6.0 * (a1 + 2.0 * b_1 + 2.0 * c_1 + g_1)
-        d2 += h / 6.0 * (a2 + 2.0 * b_2 + 2.0 * c_2 + g_2)
-    return np.array([q1, q2, d1, d2])
+def _s_min(model: FiveBarModel) -> float:
+    """The sine of the singularity margin: what the kernel compares abs(s34), sin(rho2) to."""
+    return math.sin(math.radians(model.min_singular_deg))
 
 
 def supervise(result: FiveBarReplay, *, min_parallel_deg: float = fb.DEFAULT_MIN_PARALLEL_DEG,

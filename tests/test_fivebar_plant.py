@@ -10,7 +10,14 @@ import pytest
 from gonioflow.sim import SimInputError
 from gonioflow.sim._fivebar_kernel import numba_available
 from gonioflow.sim.fivebar_model import FiveBarModel, heel_from_leg
-from gonioflow.sim.fivebar_plant import FiveBarPlant, replay_fivebar, replay_scores, supervise
+from gonioflow.sim.fivebar_plant import (
+    STOP_REASONS,
+    FiveBarPlant,
+    replay_fivebar,
+    replay_fivebar_stepped,
+    replay_scores,
+    supervise,
+)
 from gonioflow.trajectories import fivebar as fb
 
 TS = 0.02
@@ -73,13 +80,86 @@ def test_plant_steps_equal_the_replay(model):
         np.testing.assert_allclose(s[:2], res.q[k + 1], atol=1e-10)
 
 
+ENGINES = ["python", pytest.param("numba", marks=pytest.mark.skipif(
+    not numba_available(), reason="numba is not installed"))]
+
+
+def rk4_period(model, s, tau, ts=TS, n=4):
+    """One period of classical RK4 under tau held, on the model's public forward dynamics."""
+    def f(x):
+        return np.concatenate([x[2:], model.forward_dynamics(x[:2], x[2:], tau)])
+
+    h = ts / n
+    for _ in range(n):
+        k1 = f(s)
+        k2 = f(s + h / 2 * k1)
+        k3 = f(s + h / 2 * k2)
+        k4 = f(s + h * k3)
+        s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return s
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_plant_step_is_rk4_on_the_public_forward_dynamics(model, engine):
+    # the RK4 written above on FiveBarModel.forward_dynamics (numpy's solve of M, the model's
+    # checks) from each state the plant reaches; the torques track the knee exercise (the
+    # law from the model's public methods) with a random +-3 N m on top, friction on
+    fr = model.with_params(friction_nms_rad=(1.5, 0.5))
+    rng = np.random.default_rng(17)
+    q, dq, ddq = knee_exercise(fr, 2.0)
+    plant = FiveBarPlant(fr, q[0] + 0.01, dq[0], engine=engine)
+    s = plant.state
+    for k in range(q.shape[0] - 1):
+        u = ddq[k] + 150.0 * (q[k] - s[:2]) + 15.0 * (dq[k] - s[2:])
+        tau = fr.inverse_dynamics(s[:2], s[2:], u) + rng.uniform(-3.0, 3.0, 2)
+        expected = rk4_period(fr, s, tau)
+        s = plant.step(tau)
+        np.testing.assert_allclose(s, expected, rtol=0, atol=1e-12)
+    # it went along the exercise (0.7 and 1.0 rad of Q1, Q2), within a few degrees
+    assert np.abs(s[:2] - q[0]).min() > 0.6 and np.abs(s[:2] - q[-1]).max() < 0.1
+
+
 @pytest.mark.skipif(not numba_available(), reason="numba is not installed")
-def test_numba_and_python_engines_agree(model):
+def test_numba_and_python_engines_agree_bit_for_bit(model):
     q, dq, ddq = knee_exercise(model, 2.0)
     a = replay_fivebar(model, q, dq, ddq, q0=q[0] + 0.02, engine="python")
     b = replay_fivebar(model, q, dq, ddq, q0=q[0] + 0.02, engine="numba")
-    np.testing.assert_allclose(a.q, b.q, atol=1e-11)
-    np.testing.assert_allclose(a.tau, b.tau, atol=1e-8)
+    c = replay_fivebar_stepped(FiveBarPlant(model, q[0], engine="python"), model, q, dq, ddq,
+                               q0=q[0] + 0.02, engine="python")
+    d = replay_fivebar_stepped(FiveBarPlant(model, q[0], engine="numba"), model, q, dq, ddq,
+                               q0=q[0] + 0.02, engine="numba")
+    assert a.stopped_at is None and a.tau.shape[0] == q.shape[0] - 1
+    for r in (b, c, d):
+        for name in ("q", "dq", "tau", "tau_requested", "saturated"):
+            assert np.array_equal(getattr(a, name), getattr(r, name)), name
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_singular_period_is_refused_and_leaves_the_state(model, engine):
+    # unheld (tau = 0, as mode "none"), the device falls into a singularity: the plant
+    # refuses the period at the tick where the loop stops, its state the one before
+    q, dq, ddq = model.actuated_from_heel(np.full(101, 0.6), np.full(101, 0.3))
+    res = replay_fivebar(model, q, dq, ddq, mode="none", engine="python")
+    assert res.stop_reason == STOP_REASONS[2]
+    plant = FiveBarPlant(model, q[0], engine=engine)
+    for k in range(res.stopped_at):
+        assert np.array_equal(plant.step((0.0, 0.0)), np.r_[res.q[k + 1], res.dq[k + 1]])
+    before = plant.state
+    with pytest.raises(SimInputError, match="singularity .* within this period"):
+        plant.step((0.0, 0.0))
+    assert np.array_equal(plant.state, before)
+
+
+@pytest.mark.parametrize("kwargs, match", [({"substeps": 0}, "substeps"),
+                                           ({"engine": "gpu"}, "engine")])
+def test_plant_refuses_bad_options(model, kwargs, match):
+    q = model.actuated_from_heel(0.6, 0.3)[0][0]
+    with pytest.raises(SimInputError, match=match):
+        FiveBarPlant(model, q, **kwargs)
+    plant = FiveBarPlant(model, q, engine="python")
+    for tau in ([1.0], [np.nan, 0.0]):
+        with pytest.raises(SimInputError, match="tau must be two finite numbers"):
+            plant.step(tau)
 
 
 def test_unheld_device_falls_and_stops_at_a_singularity(model):

@@ -367,6 +367,10 @@ def serve(host: str = "127.0.0.1", port: int = 0, *, max_sessions: int | None = 
             raise ValueError(f"{name} must be a finite number > 0 s, got {value!r}")
     if "nukawa" in served:  # its compiled step loaded (or compiled) before anyone connects
         _ServedNukawa.warm_up()
+    if "fivebar" in served:
+        from gonioflow.sim.fivebar_plant import FiveBarPlant
+
+        FiveBarPlant.warm_up()
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     with socket.socket(family, socket.SOCK_STREAM) as lsock:
         lsock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)

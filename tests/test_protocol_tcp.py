@@ -126,7 +126,7 @@ def server(**kwargs):
     th = threading.Thread(target=lambda: out.append(serve(ready=ready.append, stop=stop,
                                                           **kwargs)), daemon=True)
     th.start()
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + 60  # a hang guard: the compiled steps load first
     while not ready and th.is_alive() and time.monotonic() < deadline:
         time.sleep(0.005)
     assert ready, "the server did not start"
@@ -134,7 +134,7 @@ def server(**kwargs):
         yield ready[0]
     finally:
         stop.set()
-        th.join(5)
+        th.join(30)
         assert not th.is_alive(), "the server did not stop"
 
 

@@ -24,11 +24,11 @@ and 3 (its thigh and shank are the female values, its foot mass the male one, an
 
 Every method takes numpy arrays in SI units (``q`` in rad, ``qd`` in rad/s, ``tau`` in N m),
 one state of shape ``(3,)`` or a batch of shape ``(..., 3)``, and returns numpy arrays. The
-arithmetic is compiled (:mod:`gonioflow.sim.jit`). One state as a float64 array costs about
-a microsecond a call (a few attribute checks and :func:`math.isfinite` on its three floats,
-then the compiled code); :meth:`NukawaModel.dynamics_terms` gives ``M``, ``V`` and ``G`` in
-one call. Any other input (lists, other dtypes, a batch) gives the same numbers through the
-compiled batch, whose checks run once over the whole array.
+arithmetic is :mod:`gonioflow.sim.kernel`'s, compiled (:mod:`gonioflow.sim.jit`). One state
+as a float64 array ``(3,)`` (any strides) costs under a microsecond a call (three attribute
+checks, then the compiled code, which checks finiteness); :meth:`NukawaModel.dynamics_terms`
+gives ``M``, ``V`` and ``G`` in one call. Any other input (lists, other dtypes, a batch) gives
+the same numbers through the compiled batch, whose checks run in the same pass.
 
 Examples
 --------
@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gonioflow.sim import kernel
 from gonioflow.sim.errors import DesignRangeWarning, SimInputError
 
 # Table 1 of paper 000 (subject 1.85 m, 83 kg), exactly as printed
@@ -99,14 +100,20 @@ def _triple(value, name: str) -> tuple[float, float, float]:
     return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
-def _state(x, name: str) -> np.ndarray:
-    """A float array whose last axis has the three joints, all finite."""
+def _array3(x, name: str) -> np.ndarray:
+    """``x`` as a float array whose last axis has the three joints (shape only)."""
     try:
         arr = np.asarray(x, dtype=float)
     except (TypeError, ValueError):
         raise SimInputError(f"{name} must be numbers, got {x!r}") from None
     if arr.ndim == 0 or arr.shape[-1] != 3:
         raise SimInputError(f"{name} must have shape (3,) or (..., 3), got {arr.shape}")
+    return arr
+
+
+def _state(x, name: str) -> np.ndarray:
+    """A float array whose last axis has the three joints, all finite."""
+    arr = _array3(x, name)
     if not np.isfinite(arr).all():
         raise SimInputError(f"{name} must be finite, got {arr.tolist()}")
     return arr
@@ -115,8 +122,8 @@ def _state(x, name: str) -> np.ndarray:
 def _c_rows(arr: np.ndarray) -> np.ndarray:
     """``arr`` as rows ``(N, 3)``, C-contiguous, aligned and writable (a copy if need be).
 
-    The compiled functions then see one array type: a read-only or misaligned input would
-    be another, and several types in one call fail numba's typing (``_finite_rows``).
+    The compiled batch functions then see one array type (a read-only or misaligned input
+    would be another, compiled once more).
     """
     return np.require(arr.reshape(-1, 3), requirements="CAW")
 
@@ -127,19 +134,14 @@ def _rows3(x, name: str) -> tuple[np.ndarray, tuple]:
     Shape only: the compiled functions (:mod:`gonioflow.sim.jit`) check finiteness in the
     same pass as their arithmetic, and :func:`_state` words the refusal.
     """
-    try:
-        arr = np.asarray(x, dtype=float)
-    except (TypeError, ValueError):
-        raise SimInputError(f"{name} must be numbers, got {x!r}") from None
-    if arr.ndim == 0 or arr.shape[-1] != 3:
-        raise SimInputError(f"{name} must have shape (3,) or (..., 3), got {arr.shape}")
+    arr = _array3(x, name)
     return _c_rows(arr), arr.shape
 
 
 _JIT = None  # the compiled kernels' module, once imported
-_ONE = None  # the compiled one-state functions, once resolved (_one_state)
+_ONE = None  # the compiled one-state functions' machine code, once resolved (_one_state)
 _F64 = np.dtype(np.float64)
-_ndarray, _isfinite = np.ndarray, math.isfinite  # module names: a lookup less per call
+_ndarray, _empty = np.ndarray, np.empty  # module names: a lookup less per call
 
 
 def _jit():
@@ -153,61 +155,24 @@ def _jit():
 
 
 # One state per call: a call costs what Python does around the arithmetic (checks, the
-# compiled call, the output array), so the checks are a few attribute tests and math.isfinite
-# on three floats, and the compiled code is called without numba's dispatcher (_entry).
-# Anything the fast path does not take (lists, other dtypes or shapes, a value that is not
-# finite) goes the general path (_rows3 and the compiled batch), which gives the same numbers
-# bit for bit (the same compiled arithmetic) or words the refusal.
-
-def _one(x) -> list | None:
-    """The three floats of ``x`` if it is one finite state, a float64 array ``(3,)``."""
-    if type(x) is _ndarray and x.dtype is _F64 and x.shape == (3,):
-        v = x.tolist()
-        if _isfinite(v[0]) and _isfinite(v[1]) and _isfinite(v[2]):
-            return v
-    return None
-
-
-def _row(x) -> np.ndarray | None:
-    """``x`` as the row ``(1, 3)`` of a batch if it is a float64 ``(3,)`` as a batch's rows are.
-
-    Contiguous, aligned and writable: the array itself goes to the compiled code, whose
-    types must be those :func:`_entry` resolved (:func:`_rows3`'s rows).
-    """
-    if (type(x) is _ndarray and x.dtype is _F64 and x.strides == (8,) and len(x) == 3
-            and x.flags.behaved):
-        return x[None]
-    return None
-
-
-def _entry(fn, *example):
-    """The machine code of the compiled ``fn`` for the argument types of ``example``.
-
-    numba's dispatcher types every argument of every call to choose the compiled version
-    (about 150 ns of a one-state call); the fast path always passes the same types (the
-    model's parameter array, Python floats, fresh float64 arrays), so it calls that version
-    directly. If this numba does not give it, the dispatcher itself.
-    """
-    fn(*example)  # compiled, or loaded from numba's cache
-    try:
-        return fn.get_overload(tuple(fn.typeof_pyval(a) for a in example))
-    except (AttributeError, KeyError, TypeError):
-        return fn
-
+# compiled call, the output arrays), so the fast path checks only that each joint vector is an
+# ndarray of dtype float64 and shape (3,) (``type(x) is _ndarray and x.dtype is _F64 and
+# x.shape == (3,)``, written out in each method: a helper's call adds about 20 ns each) and
+# hands the arrays as they are to the compiled one-state functions' machine code
+# (jit.one_state: no dispatcher; any strides), which check finiteness and return False, for
+# _refuse to word the refusal. Anything else (lists, other dtypes or shapes, subclasses) goes
+# the general path (_rows3 and the compiled batch), which gives the same numbers bit for bit
+# (the same compiled arithmetic) or words the refusal.
 
 def _one_state(p: np.ndarray) -> tuple:
-    """The compiled ``(M, V, G, forward dynamics)`` of the fast path (:mod:`gonioflow.sim.jit`).
+    """The machine code of the fast path: :func:`gonioflow.sim.jit.one_state`.
 
-    ``p`` a model's parameter array (any model's: the examples only fix the types).
+    ``(mass, coriolis, gravity, terms, forward)``; ``p`` a model's parameter array (any
+    model's: it only fixes the type).
     """
     global _ONE
     if _ONE is None:
-        jit = _jit()
-        row = np.zeros((1, 3))
-        _ONE = (_entry(jit._mass, p, 0.0, 0.0, np.empty((3, 3))),
-                _entry(jit._coriolis, p, 0.0, 0.0, 0.0, 0.0, 0.0, np.empty(3)),
-                _entry(jit._gravity, p, 0.0, 0.0, 0.0, np.empty(3)),
-                _entry(jit.forward_dynamics, p, row, row, row, np.empty((1, 3))))
+        _ONE = _jit().one_state(p)
     return _ONE
 
 
@@ -332,7 +297,8 @@ class NukawaModel:
         object.__setattr__(self, "_k", _constants(self))
         # the compiled functions' parameters; never written, but left writable: numba's fast
         # argument typing skips read-only arrays, which costs every call about 70 ns more
-        object.__setattr__(self, "_p", np.array((*lengths, *self.masses_kg, g, *kfr)))
+        object.__setattr__(self, "_p", np.array(kernel.model_parameters(
+            lengths, self.masses_kg, g, kfr)))
 
     # ---------------------------------------------------------------- construction
 
@@ -504,11 +470,11 @@ class NukawaModel:
         >>> round(float(M[2, 2]), 6), bool(np.allclose(M, M.T, rtol=1e-15))
         (1.304166, True)
         """
-        v = _one(q)
-        if v is not None:
-            out = np.empty((3, 3))
-            (_ONE or _one_state(self._p))[0](self._p, v[1], v[2], out)
-            return out
+        if type(q) is _ndarray and q.dtype is _F64 and q.shape == (3,):
+            out = _empty((3, 3))
+            if (_ONE or _one_state(self._p))[0](self._p, q, out):
+                return out
+            _refuse((q, "q"))
         rows, shape = _rows3(q, "q")
         out = np.empty((rows.shape[0], 3, 3))
         if not _jit().mass_matrix(self._p, rows, out):
@@ -527,11 +493,12 @@ class NukawaModel:
         >>> np.round(m.coriolis([0.0, np.pi / 2, 0.0], [1.0, 0.0, 0.0]), 4)  # knee bent 90
         array([0.    , 7.3378, 1.8329])
         """
-        v, d = _one(q), _one(dq)
-        if v is not None and d is not None:
-            out = np.empty(3)
-            (_ONE or _one_state(self._p))[1](self._p, v[1], v[2], d[0], d[1], d[2], out)
-            return out
+        if (type(q) is _ndarray and q.dtype is _F64 and q.shape == (3,)
+                and type(dq) is _ndarray and dq.dtype is _F64 and dq.shape == (3,)):
+            out = _empty(3)
+            if (_ONE or _one_state(self._p))[1](self._p, q, dq, out):
+                return out
+            _refuse((q, "q"), (dq, "dq"))
         rows, shape = _rows3(q, "q")
         drows, dshape = _rows3(dq, "dq")
         if dshape != shape:
@@ -550,11 +517,11 @@ class NukawaModel:
         >>> np.round(NukawaModel.table1().gravity(np.radians([-90.0, 0.0, 90.0])), 3) + 0.0
         array([38.99, 38.99, 38.99])
         """
-        v = _one(q)
-        if v is not None:
-            out = np.empty(3)
-            (_ONE or _one_state(self._p))[2](self._p, v[0], v[1], v[2], out)
-            return out
+        if type(q) is _ndarray and q.dtype is _F64 and q.shape == (3,):
+            out = _empty(3)
+            if (_ONE or _one_state(self._p))[2](self._p, q, out):
+                return out
+            _refuse((q, "q"))
         rows, shape = _rows3(q, "q")
         out = np.empty((rows.shape[0], 3))
         if not _jit().gravity(self._p, rows, out):
@@ -579,15 +546,12 @@ class NukawaModel:
         >>> bool(np.array_equal(M, m.mass_matrix(q)) and np.array_equal(V, m.coriolis(q, dq)))
         True
         """
-        v, d = _one(q), _one(dq)
-        if v is not None and d is not None:
-            mass, coriolis, gravity, _ = _ONE or _one_state(self._p)
-            p, (q1, q2, q3) = self._p, v
-            M, V, G = np.empty((3, 3)), np.empty(3), np.empty(3)
-            mass(p, q2, q3, M)
-            coriolis(p, q2, q3, d[0], d[1], d[2], V)
-            gravity(p, q1, q2, q3, G)
-            return M, V, G
+        if (type(q) is _ndarray and q.dtype is _F64 and q.shape == (3,)
+                and type(dq) is _ndarray and dq.dtype is _F64 and dq.shape == (3,)):
+            M, V, G = _empty((3, 3)), _empty(3), _empty(3)
+            if (_ONE or _one_state(self._p))[3](self._p, q, dq, M, V, G):
+                return M, V, G
+            _refuse((q, "q"), (dq, "dq"))
         return self.mass_matrix(q), self.coriolis(q, dq), self.gravity(q)
 
     def friction(self, dq) -> np.ndarray:
@@ -614,11 +578,12 @@ class NukawaModel:
         >>> bool(qdd[0] < 0)          # unheld, the horizontal leg falls
         True
         """
-        row, drow, trow = _row(q), _row(dq), _row(tau)
-        if row is not None and drow is not None and trow is not None:
-            out = np.empty((1, 3))
-            if (_ONE or _one_state(self._p))[3](self._p, row, drow, trow, out):
-                return out[0]
+        if (type(q) is _ndarray and q.dtype is _F64 and q.shape == (3,)
+                and type(dq) is _ndarray and dq.dtype is _F64 and dq.shape == (3,)
+                and type(tau) is _ndarray and tau.dtype is _F64 and tau.shape == (3,)):
+            out = _empty(3)
+            if (_ONE or _one_state(self._p))[4](self._p, q, dq, tau, out):
+                return out
             _refuse((q, "q"), (dq, "dq"), (tau, "tau"))
         rows, shape = _rows3(q, "q")
         drows, dshape = _rows3(dq, "dq")
@@ -701,6 +666,4 @@ def _positive(value, name: str, unit: str) -> float:
 
 def _constants(model: NukawaModel) -> tuple:
     """The constants of the fast float kernel (:mod:`gonioflow.sim.kernel`)."""
-    from gonioflow.sim.kernel import constants
-
-    return constants(model.lengths_m, model.masses_kg, model.g, model.kfr)
+    return kernel.constants(model.lengths_m, model.masses_kg, model.g, model.kfr)

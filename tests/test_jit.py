@@ -52,6 +52,7 @@ def test_control_law_is_the_python_law_bit_for_bit(mode):
                                      td_s=0.1, friction_compensation=fc,
                                      torque_limits_nm=limits)
         p, m_code, use_v, use_g = jit.plan_vector(c.plan)
+        pt = tuple(p.tolist())
         for x in _states(200, seed=1):
             s, ref = x[:6], x[3:] + x[:3]
             got = jit.control(p, m_code, use_v, use_g, *s, *ref)
@@ -59,6 +60,8 @@ def test_control_law_is_the_python_law_bit_for_bit(mode):
             assert got[:6] == want
             if not any(want[3:]):
                 assert got[6:] == want[:3]  # the demand, unclipped
+            # the kernel's law (the compiled one's source) run in pure Python: the same
+            assert kernel.control(pt, m_code, use_v, use_g, *s, *ref) == got
 
 
 def _python_loop(model, ctrl, q_ref, dq_ref, ddq_ref, nsub):
@@ -169,3 +172,87 @@ def test_model_api_refuses_non_finite_states_as_before(bad):
             call()
     with pytest.raises(SimInputError, match=r"shape \(3,\) or \(\.\.\., 3\)"):
         m.gravity(np.zeros(4))
+
+
+# ---------------------------------------------------------------- one source (kernel.py)
+
+def test_the_compiled_functions_are_the_kernels_own():
+    # not copies: numba compiles kernel.py's functions (their source is kernel.py's)
+    for name in ("accel", "advance", "ctc", "control"):
+        assert getattr(jit, name).py_func is getattr(kernel, name), name
+    assert kernel.build(math.cos, math.sin) == (kernel.accel, kernel.advance, kernel.ctc)
+    assert jit.M_CODES is kernel.M_CODES
+
+
+def test_jit_records_the_kernel_source_it_was_checked_against():
+    # numba's cache of jit.py's loops does not see a change of kernel.py, whose code they
+    # contain: jit.py records kernel.py's digest, and compiles without a cache when it differs
+    import hashlib
+    from pathlib import Path
+
+    digest = hashlib.sha256(Path(kernel.__file__).read_bytes().replace(b"\r\n", b"\n"))
+    assert jit.kernel_digest() == digest.hexdigest()
+    assert jit.KERNEL_SHA256 == digest.hexdigest(), (
+        f"kernel.py changed: set KERNEL_SHA256 in sim/jit.py to {digest.hexdigest()!r}")
+
+
+def test_saturate_as_the_controllers_saturation():
+    for lim in (5.0, math.inf):
+        for t in (0.0, -0.0, 4.9, 5.0, -5.0, 5.1, -7.0, math.inf, -math.inf, math.nan):
+            got = kernel.saturate(lim, t)
+            clipped = not (-lim <= t <= lim)
+            assert got[1] is clipped
+            want = math.copysign(lim, t) if clipped else t
+            assert got[0] == want or (math.isnan(want) and math.isnan(got[0]))
+
+
+def _par(model):
+    return kernel.model_parameters(model.lengths_m, model.masses_kg, model.g, model.kfr)
+
+
+@pytest.mark.parametrize("model", _models(), ids=lambda m: m.source[:20])
+def test_the_models_equations_in_python_are_the_compiled_ones_bit_for_bit(model):
+    par = _par(model)
+    assert np.array_equal(np.array(par), model._p)
+    x = np.array(_states(300, seed=9))
+    q, dq, tau = x[:, :3], x[:, 3:6], x[:, 6:]
+    M, V, G = model.mass_matrix(q), model.coriolis(q, dq), model.gravity(q)
+    acc = model.forward_dynamics(q, dq, tau)
+    for i, (a, b, t) in enumerate(zip(q.tolist(), dq.tolist(), tau.tolist(), strict=True)):
+        py_m = np.array(kernel.model_mass(par, a[1], a[2])).reshape(3, 3)
+        py_v = np.array(kernel.model_coriolis(par, a[1], a[2], *b))
+        py_g = np.array(kernel.model_gravity(par, *a))
+        py_a = np.array(kernel.model_forward_dynamics(par, *a, *b, *t))
+        assert py_m.tobytes() == M[i].tobytes() and py_v.tobytes() == V[i].tobytes()
+        assert py_g.tobytes() == G[i].tobytes() and py_a.tobytes() == acc[i].tobytes()
+        one = model.dynamics_terms(q[i], dq[i])  # the one-state compiled path too
+        assert one[0].tobytes() == py_m.tobytes() and one[1].tobytes() == py_v.tobytes()
+        assert one[2].tobytes() == py_g.tobytes()
+        assert model.forward_dynamics(q[i], dq[i], tau[i]).tobytes() == py_a.tobytes()
+
+
+def _pivoting_systems():
+    """3x3 systems that take every pivot choice of partial pivoting, and their right sides."""
+    rng = np.random.default_rng(21)
+    systems = []
+    for perm in ([0, 1, 2], [1, 0, 2], [2, 1, 0], [1, 2, 0], [2, 0, 1], [0, 2, 1]):
+        for _ in range(30):
+            a = rng.normal(size=(3, 3)) + np.diag([6.0, 4.0, 2.0])  # rows by pivot size
+            systems.append((a[perm], rng.normal(size=3)))
+    systems.append((np.array([[2.0, 1.0, 0.0], [-2.0, 3.0, 1.0], [2.0, 0.0, 5.0]]),
+                    np.array([1.0, 2.0, 3.0])))  # ties in |a_i1|: the first is the pivot
+    systems.append((np.array([[1e-18, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 1.0]]),
+                    np.array([1.0, 2.0, 3.0])))  # without pivoting: 1/1e-18, all lost
+    return systems
+
+
+def test_solve3_is_partial_pivoting_compiled_or_not():
+    from numba import njit
+
+    compiled = njit(kernel.solve3)  # what jit.py's model functions run
+    for a, b in _pivoting_systems():
+        args = (*a.ravel().tolist(), *b.tolist())
+        x = kernel.solve3(*args)
+        assert compiled(*args) == x
+        want = np.linalg.solve(a, b)
+        np.testing.assert_allclose(x, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())

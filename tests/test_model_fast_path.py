@@ -1,9 +1,10 @@
 """NukawaModel's one-state fast path: the batch's numbers, the Lagrange model's, the refusals.
 
-One state (a float64 array ``(3,)``) takes a path of its own through ``mass_matrix``,
-``coriolis``, ``gravity``, ``forward_dynamics`` and ``dynamics_terms`` (cheap checks, the
-compiled arithmetic called directly); everything else takes the general path (the compiled
-batch). These tests hold the fast path to the general one bit for bit, to the independent
+One state (an ndarray of dtype float64 and shape ``(3,)``, any strides) takes a path of its
+own through ``mass_matrix``, ``coriolis``, ``gravity``, ``forward_dynamics`` and
+``dynamics_terms`` (cheap checks, the compiled arithmetic's machine code called directly on the
+arrays as they are); everything else takes the general path (the compiled batch). These
+tests hold the fast path to the general one bit for bit, to the independent
 Lagrangian formulation (:mod:`gonioflow.sim.lagrange`), and to the same refusals.
 """
 # ruff: noqa: N806  (physics notation: M, V, G as in the paper)
@@ -82,12 +83,28 @@ def test_one_state_matches_the_lagrange_model(model):
                                        err_msg=f"{key}, state {i}")
 
 
+def _methods(model: NukawaModel, q, dq, tau) -> dict:
+    """``mass_matrix``, ``coriolis``, ``gravity``, ``forward_dynamics`` and ``dynamics_terms``."""
+    M, V, G = model.dynamics_terms(q, dq)
+    return {"M": model.mass_matrix(q), "V": model.coriolis(q, dq), "G": model.gravity(q),
+            "FD": model.forward_dynamics(q, dq, tau), "terms M": M, "terms V": V, "terms G": G}
+
+
+def _assert_same(got: dict, want: dict, name: str) -> None:
+    for key in got:
+        assert np.array_equal(got[key], want[key.removeprefix("terms ")]), (name, key)
+
+
 class _Sub(np.ndarray):
     """An ndarray subclass (the fast path takes plain arrays only)."""
 
 
 def _other_forms(x: np.ndarray) -> dict:
-    """The same three numbers in forms the fast path leaves to the general one."""
+    """The same three numbers in other forms.
+
+    The float64 arrays (strided, read-only, misaligned) take the fast path as they are; the
+    rest (lists, float32, big-endian, a subclass) the general one.
+    """
     strided = np.empty(6)
     strided[::2] = x
     readonly = x.copy()
@@ -111,14 +128,7 @@ def test_inputs_the_fast_path_does_not_take_give_the_same_numbers():
     want32 = {"M": m.mass_matrix(q32), "V": m.coriolis(q32, dq), "G": m.gravity(q32),
               "FD": m.forward_dynamics(q32, dq, tau)}
     for name, x in _other_forms(q).items():
-        ref = want32 if name == "float32" else want
-        got = {"M": m.mass_matrix(x), "V": m.coriolis(x, dq), "G": m.gravity(x),
-               "FD": m.forward_dynamics(x, dq, tau)}
-        for key in ref:
-            assert np.array_equal(got[key], ref[key]), (name, key)
-        M, V, G = m.dynamics_terms(x, dq)
-        assert np.array_equal(M, ref["M"]) and np.array_equal(V, ref["V"]), name
-        assert np.array_equal(G, ref["G"]), name
+        _assert_same(_methods(m, x, dq, tau), want32 if name == "float32" else want, name)
     for name, x in _other_forms(dq).items():  # dq and tau in the other forms too
         if name != "float32":
             assert np.array_equal(m.coriolis(q, x), want["V"]), name
@@ -213,3 +223,72 @@ def test_shape_refusals_as_before(shape):
                  lambda: m.dynamics_terms(x, ok), lambda: m.dynamics_terms(ok, x)):
         with pytest.raises(SimInputError, match=msg):
             call()
+
+
+def _float64_layouts(x: np.ndarray) -> dict:
+    """``x`` (3,) as float64 ndarrays of every layout the fast path takes as it is."""
+    strided = np.empty(9)
+    strided[::3] = x
+    backwards = x[::-1].copy()[::-1]
+    fortran = np.asfortranarray(np.stack([x, x + 1.0], axis=1))
+    readonly = np.array(x)
+    readonly.flags.writeable = False
+    misaligned = np.frombuffer(bytearray(3 * 8 + 3), dtype=np.float64, count=3, offset=3)
+    misaligned[:] = x
+    return {"contiguous": x, "strided": strided[::3], "negative strides": backwards,
+            "column of a Fortran array": fortran[:, 0], "read-only": readonly,
+            "misaligned": misaligned,
+            "read-only strided": np.lib.stride_tricks.as_strided(strided, (3,), (24,),
+                                                                writeable=False)}
+
+
+def test_every_float64_layout_gives_the_contiguous_numbers():
+    m = NukawaModel.table1()
+    q, dq, tau = np.array([0.4, -1.1, 0.9]), np.array([1.5, -2.0, 3.0]), np.array([5.0, -3, 1])
+    want = {"M": m.mass_matrix(q), "V": m.coriolis(q, dq), "G": m.gravity(q),
+            "FD": m.forward_dynamics(q, dq, tau)}
+    lq, ldq, ltau = _float64_layouts(q), _float64_layouts(dq), _float64_layouts(tau)
+    assert not lq["misaligned"].flags.aligned and lq["negative strides"].strides == (-8,)
+    for name in lq:
+        a, b, t = lq[name], ldq[name], ltau[name]
+        assert a.dtype == np.float64 and a.shape == (3,) and np.array_equal(a, q), name
+        _assert_same(_methods(m, a, b, t), want, name)
+        assert np.array_equal(m.coriolis(q, b), want["V"]), name  # mixed layouts
+        assert np.array_equal(m.forward_dynamics(q, dq, t), want["FD"]), name
+    # a stride of zero: one value three times, as its contiguous copy
+    same = np.broadcast_to(np.array([0.7]), (3,))
+    assert same.strides == (0,)
+    assert np.array_equal(m.gravity(same), m.gravity(same.copy()))
+    assert np.array_equal(m.dynamics_terms(same, same)[1], m.coriolis(same.copy(), same.copy()))
+
+
+@pytest.mark.parametrize("layout", ["strided", "negative strides", "read-only", "misaligned"])
+def test_refusals_of_other_layouts_name_the_argument_and_its_values(layout):
+    m = NukawaModel.table1()
+    good = np.array([0.4, -1.1, 0.9])
+    for joint in range(3):
+        values = good.copy()
+        values[joint] = math.nan
+        bad = _float64_layouts(values)[layout]
+        msg = "^" + re.escape(f"must be finite, got {bad.tolist()}")
+        for call, args, name in ((m.mass_matrix, (bad,), "q"), (m.gravity, (bad,), "q"),
+                                 (m.coriolis, (good, bad), "dq"),
+                                 (m.dynamics_terms, (bad, good), "q"),
+                                 (m.forward_dynamics, (good, good, bad), "tau")):
+            with pytest.raises(SimInputError, match=msg.replace("^", "^" + name + " ")):
+                call(*args)
+        # the output of a refused call is not returned, and the next call is right again
+        assert np.array_equal(m.gravity(_float64_layouts(good)[layout]), m.gravity(good))
+
+
+def test_machine_code_of_one_state_writes_nothing_when_refusing():
+    # jit.one_state's functions return False before writing when an input is not finite
+    m = NukawaModel.table1()
+    mass, coriolis, gravity, terms, forward = jit.one_state(m._p)
+    q, bad = np.array([0.4, -1.1, 0.9]), np.array([0.0, math.inf, 0.0])
+    outs = [np.full((3, 3), 7.0), np.full(3, 7.0), np.full(3, 7.0)]
+    assert mass(m._p, bad, outs[0]) is False and coriolis(m._p, q, bad, outs[1]) is False
+    assert gravity(m._p, bad, outs[2]) is False
+    assert terms(m._p, q, bad, *outs) is False and forward(m._p, q, q, bad, outs[1]) is False
+    assert all((o == 7.0).all() for o in outs)
+    assert gravity(m._p, q, outs[2]) is True and np.array_equal(outs[2], m.gravity(q.tolist()))

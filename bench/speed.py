@@ -13,7 +13,8 @@ Prints, each next to a baseline measured in the same run:
   else against the numpy transcription of the equations; targets <= 2x Pinocchio per call,
   batched >= 10x faster per state than Pinocchio per call; and ``forward_dynamics`` per
   call next to Pinocchio's ``aba`` (no target);
-- the first-call cost of the compiled code in a fresh process (numba's start-up and the cache).
+- the first-call cost of the compiled code in a fresh process: compiling (a cold cache) and
+  loading numba's cache.
 
 Run: ``python bench/speed.py``.
 """
@@ -181,20 +182,51 @@ def numpy_mvg_time(m, q, dq) -> float:
     return best_of(lambda: [_numpy_model(m, q, dq) for _ in range(reps)], 3) / reps
 
 
+#: Every compiled entry point the package uses, first called in a fresh process: the plant
+#: step, the replay loop (``run_case``), the model's one-state and batch functions.
+_FIRST_CALLS = """
+import time
+t = time.perf_counter()
+import numpy as np
+from gonioflow.replay import SimPlant, Supervisor, replay
+from gonioflow.sim import ComputedTorqueController, NukawaModel, jit
+m = NukawaModel.table1()
+jit.advance(np.array(m.kernel_constants), *(0.0,) * 9, 0.001, 1)
+q = np.zeros((50, 3)) + [0.1, -0.5, 1.5]
+replay(np.arange(50) * 0.02, q, 0 * q, 0 * q, plant=SimPlant(m),
+       controller=ComputedTorqueController(m),
+       supervisor=Supervisor(None, path_tolerance_deg=1e6, max_saturated_s=1e6))
+x = np.array([0.1, 0.2, 0.3])
+m.mass_matrix(x), m.coriolis(x, x), m.gravity(x), m.dynamics_terms(x, x)
+m.forward_dynamics(x, x, x)
+m.mass_matrix(q), m.coriolis(q, q), m.gravity(q), m.forward_dynamics(q, q, q)
+print(time.perf_counter() - t)
+"""
+
+
+def _seconds(code: str, env: dict | None = None) -> float:
+    return float(subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                                text=True, env=env).stdout)
+
+
 def startup_figure() -> None:
-    """The compiled code's first call in a fresh process (numba start-up, cache loaded)."""
-    code = ("import time; t = time.perf_counter(); import numpy as np; "
-            "from gonioflow.sim import NukawaModel, jit; "
-            "k = np.array(NukawaModel.table1().kernel_constants); "
-            "jit.advance(k, 0., 0., 0., 0., 0., 0., 0., 0., 0., 0.001, 1); "
-            "print(time.perf_counter() - t)")
-    runs = [float(subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
-                                 text=True).stdout) for _ in range(3)]
-    base = [float(subprocess.run([sys.executable, "-c", "import time; t = time.perf_counter(); "
-                                  "import numpy; print(time.perf_counter() - t)"], check=True,
-                                 capture_output=True, text=True).stdout) for _ in range(3)]
-    print(f"compiled kernels, first call in a fresh process (cache loaded): "
-          f"{min(runs):.2f} s (import numpy alone: {min(base):.2f} s)")
+    """The compiled code's first calls in a fresh process: cache loaded, and cold (compiling).
+
+    Cold: numba's cache in an empty temporary ``NUMBA_CACHE_DIR`` (the tree's own cache is
+    left alone), then the same again with that cache written.
+    """
+    import os
+    import tempfile
+
+    base = min(_seconds("import time; t = time.perf_counter(); import numpy; "
+                        "print(time.perf_counter() - t)") for _ in range(3))
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        cold = _seconds(_FIRST_CALLS, env)
+        warm = min(_seconds(_FIRST_CALLS, env) for _ in range(3))
+    print(f"compiled kernels, every entry point's first call in a fresh process: cold cache "
+          f"(compiling) {cold:.1f} s, cache loaded {warm:.2f} s (import numpy alone: "
+          f"{base:.2f} s)")
 
 
 def main() -> None:

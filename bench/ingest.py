@@ -1,16 +1,24 @@
 """Benchmark: ingest of a 10-minute, six-channel, 1 kHz OpenSignals text file (600,000 rows).
 
-Prints the time and peak memory of ``gonioflow.ingest.read_recording`` and the ratios against
-two baselines run in the same process on the same file:
+Every figure is printed next to ``numpy.loadtxt`` (one pass over the same file, what a careful
+script does) measured in the same run:
 
-- one ``numpy.loadtxt`` pass over the file (what a careful script does);
-- re-reading the file once per channel (what some existing readers do).
+- parse time, in process (best of ``--repeat``, the readers interleaved): the tokenizer alone
+  (``gonioflow.ingest._tokenize.int_rows``, and the general pandas reader it replaced, still
+  there for bodies outside its grammar), ``parse_recording`` on the file's bytes, and
+  ``read_recording`` on its path (it also reads the file and hashes it, as loadtxt reads it);
+- whole process: ``gonioflow ingest FILE`` against ``python -c "numpy.loadtxt(FILE)"``, both
+  fresh interpreters (best of ``--repeat``);
+- peak memory: the resident-memory increase of one ``read_recording`` in a fresh process
+  (tracemalloc misses C buffers), against the samples' own size (rows x columns x 8 bytes, nSeq
+  and DI included) and against one loadtxt in a fresh process.
 
-Targets (issue 2): under 0.5 s; no slower than one loadtxt pass (twice as fast is the aim);
-at least 5x faster than re-reading the file once per channel (six analog channels, each a
-``loadtxt(usecols=[c])`` pass); peak memory under 5x the samples' own size (rows x columns x 8
-bytes, nSeq and DI included), measured as the resident-memory increase of one read in a fresh
-process (tracemalloc alone misses pandas' C buffers).
+Targets (issue 17, item 4): ingest <= 0.5x numpy.loadtxt; peak memory <= 2x the samples' size.
+Issue 2's figures are printed too: re-reading the file once per channel (six ``loadtxt``
+passes, what some existing readers do), target >= 5x slower than gonioflow.
+
+A second file with the same rows written at random widths (leading zeros, so the values are
+equal but no two rows share a layout) times the tokenizer's general path, the worst case for it.
 
 Run: ``python bench/ingest.py [--rows N] [--repeat K]``.
 """
@@ -24,14 +32,16 @@ import subprocess
 import sys
 import tempfile
 import time
-import tracemalloc
 from pathlib import Path
 
 import numpy as np
 
 
-def make_file(path: Path, rows: int, seed: int = 1) -> int:
-    """Write a biosignalsplux-style text file with six GONIO channels; return its column count."""
+def make_file(path: Path, rows: int, seed: int = 1, *, ragged: bool = False) -> int:
+    """Write a biosignalsplux-style text file with six GONIO channels; return its column count.
+
+    ``ragged``: each value padded with 0 to 2 leading zeros at random (the same values).
+    """
     rng = np.random.default_rng(seed)
     labels = ["hip_fe", "hip_aa", "knee_fe", "knee_2", "ankle_fe", "ankle_2"]
     header = {"00:07:80:00:00:01": {
@@ -48,98 +58,170 @@ def make_file(path: Path, rows: int, seed: int = 1) -> int:
     data = np.column_stack([np.arange(rows), di, chans])
     with path.open("w") as fh:
         fh.write(f"# OpenSignals Text File Format\n# {json.dumps(header)}\n# EndOfHeader\n")
-        np.savetxt(fh, data, fmt="%d", delimiter="\t", newline="\t\n")
+        if not ragged:
+            np.savetxt(fh, data, fmt="%d", delimiter="\t", newline="\t\n")
+        else:
+            pads = rng.integers(0, 3, data.shape)
+            for block in range(0, rows, 50_000):
+                fh.write("".join(
+                    "\t".join("0" * p + str(v) for v, p in zip(row, pad, strict=True)) + "\t\n"
+                    for row, pad in zip(data[block:block + 50_000].tolist(),
+                                        pads[block:block + 50_000].tolist(), strict=True)))
     return data.shape[1]
 
 
-def measure(fn, repeat: int) -> tuple[float, int]:
-    """Best wall time of ``repeat`` runs, and the peak traced memory of one run."""
-    best = float("inf")
+def best_times(fns: dict, repeat: int) -> dict[str, float]:
+    """Best wall time of each function over ``repeat`` rounds, the functions interleaved."""
+    best = dict.fromkeys(fns, float("inf"))
     for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    tracemalloc.start()
-    fn()
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
-    return best, peak
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            fn()
+            best[name] = min(best[name], time.perf_counter() - start)
+    return best
 
 
 RSS_PROBE = """
-import resource, sys
-import pandas  # imported before the baseline: its import is not the read's memory
-from gonioflow.ingest import read_recording
-def rss():
-    with open("/proc/self/statm") as fh:
-        return int(fh.read().split()[1]) * resource.getpagesize()
-before = rss()
-read_recording(sys.argv[1])
-print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - before)
+import sys
+def status(key):  # resident memory now (VmRSS) or at its peak (VmHWM), in bytes
+    with open("/proc/self/status") as fh:
+        return next(int(ln.split()[1]) * 1024 for ln in fh if ln.startswith(key))
+import numpy as np
+if sys.argv[2] == "gonioflow":
+    import gonioflow.ingest.opensignals_txt  # imported before the baseline: code is not data
+    from gonioflow.ingest import read_recording
+    def read():
+        read_recording(sys.argv[1])
+else:
+    def read():
+        np.loadtxt(sys.argv[1], dtype=np.int64, comments="#", delimiter="\\t",
+                   usecols=range(int(sys.argv[3])))
+with open("/proc/self/clear_refs", "w") as fh:
+    fh.write("5")  # the peak (VmHWM) from now on: not the parent's, inherited through fork
+before = status("VmRSS")
+read()
+print(status("VmHWM") - before)
 """
 
 
-def peak_rss_increase(path: Path) -> int:
+def peak_rss_increase(path: Path, reader: str, n_cols: int) -> int:
     """Peak resident memory added by one read, in a fresh process (counts C allocations too)."""
-    out = subprocess.run([sys.executable, "-c", RSS_PROBE, str(path)], capture_output=True,
-                         text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", RSS_PROBE, str(path), reader, str(n_cols)],
+                         capture_output=True, text=True, check=True)
     return int(out.stdout.strip())
 
 
+def whole_process(argv: list[str], repeat: int) -> float:
+    """Best wall time of a fresh process running ``argv``."""
+    best = float("inf")
+    for _ in range(repeat):
+        start = time.perf_counter()
+        subprocess.run(argv, check=True, capture_output=True)
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def verdict(ok: bool) -> str:
+    """The word for a target."""
+    return "met" if ok else "NOT met"
+
+
+def body_span(data: bytes) -> tuple[int, int]:
+    """Where the rows are: after '# EndOfHeader', up to the last digit."""
+    start = data.index(b"\n", data.index(b"# EndOfHeader")) + 1
+    return start, len(data.rstrip(b" \t\r\n"))
+
+
 def main() -> None:
-    """Generate the file, run the three readers, print the figures."""
+    """Generate the files, run the readers, print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", type=int, default=600_000)
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
 
-    from gonioflow.ingest import read_recording
+    from gonioflow.ingest import parse_recording, read_recording
+    from gonioflow.ingest._tokenize import int_rows
+    from gonioflow.ingest.opensignals_txt import _parse_rows_general
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.txt"
         n_cols = make_file(path, args.rows)
         own_bytes = args.rows * n_cols * 8
-        print(f"file: {args.rows} rows x {n_cols} columns, {path.stat().st_size / 1e6:.1f} MB; "
-              f"samples' own size {own_bytes / 1e6:.1f} MB")
+        data = path.read_bytes()
+        file_bytes = len(data)
+        start, stop = body_span(data)
+        print(f"file: {args.rows} rows x {n_cols} columns, {len(data) / 1e6:.1f} MB; samples' "
+              f"own size {own_bytes / 1e6:.1f} MB; {len(os.sched_getaffinity(0))} CPUs, load "
+              f"average {os.getloadavg()[0]:.1f} at the start")
 
-        def ours():
-            return read_recording(path)
-
-        def loadtxt_once():
-            return np.loadtxt(path, dtype=np.int64, comments="#", delimiter="\t",
+        def loadtxt(p: Path = path):
+            return np.loadtxt(p, dtype=np.int64, comments="#", delimiter="\t",
                               usecols=range(n_cols))
 
-        def per_channel():  # once per analog channel; nSeq and DI dropped, as such readers do
-            return [np.loadtxt(path, dtype=np.int64, comments="#", delimiter="\t", usecols=[c])
-                    for c in range(2, n_cols)]
+        rows = loadtxt()
+        rec = read_recording(path)
+        np.testing.assert_array_equal(rec.devices[0].samples, rows[:, 2:])
+        np.testing.assert_array_equal(int_rows(data, start, stop, n_cols), rows.T)
+        rss = peak_rss_increase(path, "gonioflow", n_cols)
+        rss_loadtxt = peak_rss_increase(path, "loadtxt", n_cols)
 
-        rss = peak_rss_increase(path)  # first, in a fresh process
-        rec = ours()
-        assert rec.devices[0].n_rows == args.rows
-        np.testing.assert_array_equal(rec.devices[0].samples, loadtxt_once()[:, 2:])
+        t = best_times({
+            "loadtxt": loadtxt,
+            "tokenizer": lambda: int_rows(data, start, stop, n_cols),
+            "tokenizer, 1 thread": lambda: int_rows(data, start, stop, n_cols, workers=1),
+            "general (pandas)": lambda: _parse_rows_general(data, start, stop, n_cols, 4, "b"),
+            "parse_recording": lambda: parse_recording(data, source="bench.txt"),
+            "read_recording": lambda: read_recording(path),
+        }, args.repeat)
+        t_chan = best_times({"per channel": lambda: [
+            np.loadtxt(path, dtype=np.int64, comments="#", delimiter="\t", usecols=[c])
+            for c in range(2, n_cols)]}, 1)["per channel"]
+        exe = Path(sys.executable).with_name("gonioflow")
+        w_ours = whole_process([str(exe), "ingest", str(path)], args.repeat)
+        w_load = whole_process([sys.executable, "-c", "import sys, numpy; numpy.loadtxt("
+                                "sys.argv[1], dtype=numpy.int64, comments='#', delimiter='\\t',"
+                                f" usecols=range({n_cols}))", str(path)], args.repeat)
+        w_numpy = whole_process([sys.executable, "-c", "import numpy"], args.repeat)
 
-        t_ours, m_ours = measure(ours, args.repeat)
-        t_load, m_load = measure(loadtxt_once, args.repeat)
-        t_chan, _ = measure(per_channel, 1)
-        print(f"gonioflow read_recording : {t_ours:.3f} s, peak traced {m_ours / 1e6:.1f} MB "
-              f"({m_ours / own_bytes:.2f}x the samples' size), peak RSS increase "
-              f"{rss / 1e6:.1f} MB ({rss / own_bytes:.2f}x)")
-        print(f"numpy.loadtxt, one pass  : {t_load:.3f} s, peak {m_load / 1e6:.1f} MB")
-        print(f"loadtxt once per channel : {t_chan:.3f} s")
-        def verdict(ok: bool) -> str:
-            return "met" if ok else "NOT met"
+        ragged = Path(tmp) / "ragged.txt"
+        make_file(ragged, args.rows, ragged=True)
+        rdata = ragged.read_bytes()
+        rstart, rstop = body_span(rdata)
+        np.testing.assert_array_equal(int_rows(rdata, rstart, rstop, n_cols), rows.T)
+        r = best_times({"loadtxt": lambda: loadtxt(ragged),
+                        "tokenizer": lambda: int_rows(rdata, rstart, rstop, n_cols),
+                        "read_recording": lambda: read_recording(ragged)}, args.repeat)
 
-        r_load, r_chan = t_load / t_ours, t_chan / t_ours
-        print(f"ratio loadtxt / gonioflow     : {r_load:.2f}x (target >= 1: {verdict(r_load >= 1)};"
-              f" aim 2: {verdict(r_load >= 2)})")
-        print(f"ratio per-channel / gonioflow : {r_chan:.2f}x (target >= 5: "
-              f"{verdict(r_chan >= 5)})")
-        print(f"under 0.5 s: {verdict(t_ours < 0.5)}; peak memory under 5x the samples' size: "
-              f"{verdict(max(m_ours, rss) < 5 * own_bytes)} (by RSS)")
-        print(f"cores available: {len(os.sched_getaffinity(0))} (the TXT reader tokenizes in "
-              "threads: on one core it runs about as fast as one loadtxt pass)")
-        print("times are of a warm in-process read; `gonioflow ingest` adds interpreter and "
-              "import start-up (about 0.5 s) and printing")
+    load = t["loadtxt"]
+    print(f"\nin process, best of {args.repeat}        time    / numpy.loadtxt ({load:.3f} s)")
+    for name in ("tokenizer", "tokenizer, 1 thread", "general (pandas)", "parse_recording",
+                 "read_recording"):
+        print(f"  {name:<28} {t[name]:7.3f} s  {t[name] / load:5.2f}x")
+    print(f"  {'loadtxt once per channel':<28} {t_chan:7.3f} s  {t_chan / load:5.2f}x")
+    print(f"whole process, best of {args.repeat}\n  gonioflow ingest FILE        {w_ours:7.3f} s  "
+          f"{w_ours / w_load:5.2f}x   (python -c numpy.loadtxt: {w_load:.3f} s; python -c "
+          f"'import numpy' alone: {w_numpy:.3f} s)")
+    print(f"peak memory (resident increase of one read, fresh process)\n"
+          f"  read_recording               {rss / 1e6:7.1f} MB  {rss / own_bytes:5.2f}x the "
+          f"samples' size   (numpy.loadtxt: {rss_loadtxt / 1e6:.1f} MB, "
+          f"{rss_loadtxt / own_bytes:.2f}x)\n  of which the file's bytes, held while it is "
+          f"parsed: {file_bytes / 1e6:.1f} MB; the rest {(rss - file_bytes) / own_bytes:.2f}x")
+    print(f"every value at a random width (no two rows alike: the tokenizer's general path)\n"
+          f"  tokenizer {r['tokenizer']:.3f} s, read_recording {r['read_recording']:.3f} s; "
+          f"numpy.loadtxt {r['loadtxt']:.3f} s ({r['tokenizer'] / r['loadtxt']:.2f}x, "
+          f"{r['read_recording'] / r['loadtxt']:.2f}x)")
+    ratio = t["read_recording"] / load
+    print("\ntargets (issue 17, item 4)")
+    print(f"  read_recording <= 0.5x numpy.loadtxt: {ratio:.2f}x, {verdict(ratio <= 0.5)} "
+          f"(parse_recording {t['parse_recording'] / load:.2f}x, the tokenizer "
+          f"{t['tokenizer'] / load:.2f}x)")
+    print(f"  whole process <= 0.5x: {w_ours / w_load:.2f}x, {verdict(w_ours <= 0.5 * w_load)} "
+          "(both start an interpreter and import numpy; gonioflow also imports its CLI)")
+    print(f"  peak memory <= 2x the samples' size: {rss / own_bytes:.2f}x, "
+          f"{verdict(rss <= 2 * own_bytes)} (the file's bytes, the samples, the sample index "
+          "and the temporaries of the counter and event checks at once)")
+    print(f"issue 2: once per channel / gonioflow = {t_chan / t['read_recording']:.1f}x, target "
+          f">= 5: {verdict(t_chan >= 5 * t['read_recording'])}")
 
 
 if __name__ == "__main__":

@@ -13,8 +13,11 @@ Each device's columns stand side by side in ``position`` order. biosignalsplux-s
 column names are user-edited labels: never parsed). ``resolution`` has one entry per analog channel
 on biosignalsplux and one per column on BITalino.
 
-The data rows are parsed in one pass by pandas' C tokenizer; only when that pass finds a problem
-does a line-by-line pass run, to name the first bad line.
+The data rows are read by a vectorised numpy tokenizer (:mod:`gonioflow.ingest._tokenize`) when
+they are in its strict grammar (digits, one tab between values, a trailing tab allowed, LF or CRLF
+line ends), as real files are. Any other body goes to pandas' C tokenizer, which reads what it
+always read; only when that pass finds a problem does a line-by-line pass run, to name the first
+bad line. So the refusals and their lines do not depend on the fast path.
 """
 
 from __future__ import annotations
@@ -23,12 +26,14 @@ import csv
 import io
 import json
 import os
+import re
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
 from gonioflow.errors import InputError
+from gonioflow.ingest._tokenize import int_rows
 from gonioflow.ingest.events import opensignals_recording
 from gonioflow.ingest.nseq import CounterError, counter_bits, sample_index_from_nseq
 from gonioflow.recording import Channel, Device, Recording
@@ -37,6 +42,7 @@ DIGITAL_COLUMNS = ("DI", "I1", "I2", "O1", "O2")
 BITALINO_DIGITAL = ("I1", "I2", "O1", "O2")
 BITALINO_ANALOG_RESOLUTIONS = (6, 10)
 SUPPORTED_ANALOG_RESOLUTIONS = (6, 8, 10, 12, 16, 24)
+_NOT_SPACE = re.compile(rb"[^ \t\n\r\x0b\x0c]")  # what bytes.isspace() refuses
 
 
 @dataclass
@@ -98,7 +104,7 @@ def parse_opensignals_txt(
     stop, dropped = _handle_truncation(data, start, n_cols, body_line, source, allow_truncated)
     if dropped:
         notes.append(f"{dropped} truncated last row dropped (--allow-truncated)")
-    if stop <= start or data[start:stop].isspace():
+    if stop <= start or _NOT_SPACE.search(data, start, stop) is None:  # (no copy of the body)
         raise InputError(source, "header only: no data rows", f"line {body_line}")
 
     values = _parse_rows(data, start, stop, n_cols, body_line, source)
@@ -316,14 +322,30 @@ def _parse_rows(
     """All data rows as an int64 array of shape (n_cols, n_rows); refuses the first bad line.
 
     Column-major, so that each channel is contiguous in memory (range checks and the
-    per-channel arrays of :class:`Device` read it at full speed). The rows are cut at line ends
-    into chunks tokenized by pandas' C parser in threads (it releases the GIL); each chunk is
-    copied into the output as soon as it is parsed, so memory stays near the output's size.
-    A chunk that fails sends the whole body to :func:`_diagnose`, which names the first bad
-    line of the file.
+    per-channel arrays of :class:`Device` read it at full speed). Rows in the strict grammar of
+    :func:`~gonioflow.ingest._tokenize.int_rows` are read by it (numpy, vectorised: a third
+    of the time of one ``numpy.loadtxt`` pass on a recorder's rows, ``bench/ingest.py``); any
+    other body by :func:`_parse_rows_general`, which accepts and refuses exactly what this
+    reader always did.
     """
     while stop > start and data[stop - 1] in b" \t\r\n":  # blank lines at the end: not rows
         stop -= 1
+    values = int_rows(data, start, stop, n_cols)
+    if values is None:
+        values = _parse_rows_general(data, start, stop, n_cols, body_line, source)
+    return values
+
+
+def _parse_rows_general(
+    data: bytes, start: int, stop: int, n_cols: int, body_line: int, source: str
+) -> np.ndarray:
+    """The rows of ``data[start:stop]`` (no blank lines at its end) by pandas' C tokenizer.
+
+    The rows are cut at line ends into chunks tokenized by pandas' C parser in threads (it
+    releases the GIL); each chunk is copied into the output as soon as it is parsed, so memory
+    stays near the output's size. A chunk that fails sends the whole body to :func:`_diagnose`,
+    which names the first bad line of the file.
+    """
     size = stop - start
     n_chunks = max(1, min(size // CHUNK_BYTES, 256))
     cuts = [start]
@@ -430,6 +452,8 @@ def _device(lay: _Layout, values: np.ndarray, body_line: int, source: str) -> De
 
     def check(col: int, lo: int, hi: int, what: str) -> None:
         column = block[col]
+        if column.size and lo <= column.min() and column.max() <= hi:  # (no temporaries)
+            return
         bad = np.flatnonzero((column < lo) | (column > hi))
         if bad.size:
             row = int(bad[0])

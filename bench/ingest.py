@@ -168,7 +168,6 @@ def main() -> None:
         t = best_times({
             "loadtxt": loadtxt,
             "tokenizer": lambda: int_rows(data, start, stop, n_cols),
-            "tokenizer, 1 thread": lambda: int_rows(data, start, stop, n_cols, workers=1),
             "general (pandas)": lambda: _parse_rows_general(data, start, stop, n_cols, 4, "b"),
             "parse_recording": lambda: parse_recording(data, source="bench.txt"),
             "read_recording": lambda: read_recording(path),
@@ -194,8 +193,7 @@ def main() -> None:
 
     load = t["loadtxt"]
     print(f"\nin process, best of {args.repeat}        time    / numpy.loadtxt ({load:.3f} s)")
-    for name in ("tokenizer", "tokenizer, 1 thread", "general (pandas)", "parse_recording",
-                 "read_recording"):
+    for name in ("tokenizer", "general (pandas)", "parse_recording", "read_recording"):
         print(f"  {name:<28} {t[name]:7.3f} s  {t[name] / load:5.2f}x")
     print(f"  {'loadtxt once per channel':<28} {t_chan:7.3f} s  {t_chan / load:5.2f}x")
     print(f"whole process, best of {args.repeat}\n  gonioflow ingest FILE        {w_ours:7.3f} s  "

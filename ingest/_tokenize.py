@@ -15,7 +15,8 @@ reader, which accepts what it always accepted and words the refusal with its lin
 So the files accepted here are a subset of the general reader's, read to the same values.
 
 How. The body is cut at line ends into chunks of about :data:`CACHE_CHUNK_BYTES` (their working
-arrays stay in the CPU caches), tokenized in threads (numpy releases the GIL). Values are read
+arrays stay in the CPU caches), tokenized one after the other. (In two threads it was no faster
+on 2 cores and took 1.5-2x the CPU time: the numpy calls are short.) Values are read
 by SWAR arithmetic on 64-bit words: the 8 bytes from a value's first digit are loaded as one
 word, its digits shifted to the top bytes, and pairs, quads and the eight combined by three
 multiplies (D. Lemire's eight-digit parse). A chunk is read one of two ways:
@@ -34,16 +35,15 @@ multiplies (D. Lemire's eight-digit parse). A chunk is read one of two ways:
 
 from __future__ import annotations
 
-import os
 import re
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
 __all__ = ["CACHE_CHUNK_BYTES", "MAX_DIGITS", "int_rows"]
 
-CACHE_CHUNK_BYTES = 1 << 17  # small enough that a chunk's working arrays stay in the CPU caches
+CACHE_CHUNK_BYTES = 1 << 18  # a chunk's working arrays stay in the CPU caches (L2, L3)
 MAX_DIGITS = 15  # two 8-byte words; longer values (leading zeros, huge numbers): general reader
+_LONGEST_LINE = 1 << 20  # bytes; a longer line is left to the general reader
 _FRONT = 8  # bytes before a chunk in its buffer: words stay aligned, reads before a row inside
 _PAD = 32  # bytes after it, line ends: every 8-byte load stays inside, and the last value ends
 
@@ -66,7 +66,7 @@ _VALUE = re.compile(rb"[0-9]+")
 
 
 def int_rows(data: bytes, start: int, stop: int, n_cols: int, *,
-             chunk_bytes: int = CACHE_CHUNK_BYTES, workers: int | None = None) -> np.ndarray | None:
+             chunk_bytes: int = CACHE_CHUNK_BYTES) -> np.ndarray | None:
     """The rows of ``data[start:stop]`` as an int64 array of shape (n_cols, n_rows), or None.
 
     Parameters
@@ -79,8 +79,6 @@ def int_rows(data: bytes, start: int, stop: int, n_cols: int, *,
         Values per row.
     chunk_bytes : int
         About how many bytes are tokenized at a time.
-    workers : int, optional
-        Threads (default: one per CPU, at most 4, at most one per chunk).
 
     Returns
     -------
@@ -106,37 +104,24 @@ def int_rows(data: bytes, start: int, stop: int, n_cols: int, *,
         cuts.append(nl + 1)
     cuts.append(stop)
     spans = list(zip(cuts[:-1], cuts[1:], strict=True))
+    longest = max(b - a for a, b in spans)
+    if longest > chunk_bytes + _LONGEST_LINE:  # no recorder writes such lines: no scratch for it
+        return None
     body = np.frombuffer(data, dtype=np.uint8)
-    scratch = _Scratch(max(b - a for a, b in spans))
+    scratch = _Scratch(longest)
     rows = [_line_ends(body[a:b], scratch) for a, b in spans]
     rows[-1] += 1  # the last row has no line end
     first_row = np.cumsum([0, *rows])
     out = np.empty((n_cols, int(first_row[-1])), dtype=np.int64)
-    if workers is None:
-        workers = min(os.cpu_count() or 1, 4)
-    workers = max(1, min(workers, len(spans)))
-    groups = [range(k * len(spans) // workers, (k + 1) * len(spans) // workers)
-              for k in range(workers)]
-
-    def run(group: range, scratch: _Scratch) -> bool:
-        for i in group:
-            a, b = spans[i]
-            dest = out[:, first_row[i] : first_row[i + 1]]
-            if not _chunk(body, a, b, i == len(spans) - 1, dest, scratch):
-                return False
-        return True
-
-    if workers == 1:
-        ok = run(groups[0], scratch)
-    else:
-        with ThreadPoolExecutor(workers) as pool:
-            scratches = [scratch] + [_Scratch(scratch.size) for _ in range(workers - 1)]
-            ok = all(pool.map(run, groups, scratches))
-    return out if ok else None
+    for i, (a, b) in enumerate(spans):
+        dest = out[:, first_row[i] : first_row[i + 1]]
+        if not _chunk(body, a, b, i == len(spans) - 1, dest, scratch):
+            return None
+    return out
 
 
 class _Scratch:
-    """One thread's working arrays for chunks of up to ``size`` bytes (allocated once)."""
+    """Working arrays for chunks of up to ``size`` bytes (allocated once)."""
 
     def __init__(self, size: int) -> None:
         self.size = size

@@ -24,7 +24,7 @@ from gonioflow.ingest._tokenize import CACHE_CHUNK_BYTES, MAX_DIGITS, _regular, 
 from gonioflow.ingest.opensignals_txt import _parse_rows, _parse_rows_general
 
 HEADER_LINES = 3  # opensignals_text writes the first line, the JSON line and "# EndOfHeader"
-ROWS = 12_000  # of the large files: 4 chunks of the tokenizer
+ROWS = 12_000  # in the large files: two chunks of the tokenizer
 
 
 def _body(data: bytes) -> tuple[int, int]:
@@ -71,13 +71,12 @@ def _rows(n: int, n_cols: int, seed: int) -> np.ndarray:
 
 @pytest.mark.parametrize("eol", ["\n", "\r\n"])
 @pytest.mark.parametrize("tab", [True, False])
-@pytest.mark.parametrize("chunk_bytes, workers", [(1, 1), (100, 2), (5000, 1), (5000, 2),
-                                                   (CACHE_CHUNK_BYTES, 1)])
-def test_generated_bodies_equal_loadtxt_and_the_general_reader(eol, tab, chunk_bytes, workers):
+@pytest.mark.parametrize("chunk_bytes", [1, 100, 5000, CACHE_CHUNK_BYTES])
+def test_generated_bodies_equal_loadtxt_and_the_general_reader(eol, tab, chunk_bytes):
     rows = _rows(2000, 8, seed=len(eol) + 2 * tab)
     data = b"# EndOfHeader\n" + _text(rows, eol=eol, tab=tab)
     start, stop = _body(data)
-    values = int_rows(data, start, stop, 8, chunk_bytes=chunk_bytes, workers=workers)
+    values = int_rows(data, start, stop, 8, chunk_bytes=chunk_bytes)
     assert values is not None  # in the grammar: read here, not handed on
     np.testing.assert_array_equal(values, rows.T)
     np.testing.assert_array_equal(values, _loadtxt(data[start:stop], 8))
@@ -153,6 +152,14 @@ def test_a_row_that_does_not_start_with_a_digit_is_refused(body, rows_before):
     assert f"line {2 + rows_before}" in str(exc.value)
 
 
+def test_a_line_longer_than_a_megabyte_goes_to_the_general_reader():
+    data = b"# EndOfHeader\n0\t1\n" + b"1" * (1 << 20) + b"1\t2\n2\t3\n"
+    start, stop = _body(data)
+    assert int_rows(data, start, stop, 2) is None
+    with pytest.raises(InputError, match="too large for a sample, line 3, column 1"):
+        _parse_rows(data, start, stop, 2, 2, "x.txt")
+
+
 def _assert_same_refusal(data: bytes, n_cols: int, line: int):
     """The refusal of the reader equals the general reader's, and names ``line``."""
     start, stop = _body(data)
@@ -173,7 +180,7 @@ BAD_VALUES = [(b"12x45", "non-integer value '12x45'"), (b" 7", "non-integer valu
 
 @pytest.fixture(scope="module")
 def big():
-    """A valid 12,000-row file (4 chunks) and where each of its rows starts."""
+    """A valid 12,000-row file (2 chunks) and where each of its rows starts."""
     head = {"AA": plux_header("AA", labels=("a", "b", "c", "d", "e", "f"))}
     rows = np.column_stack([np.arange(ROWS), np.arange(ROWS) // 7 % 2,
                             _rows(ROWS, 6, seed=9)[:, :6] % 60000 + 1])
@@ -183,13 +190,13 @@ def big():
 
 
 def _deep_rows(data: bytes, starts: list[int]) -> list[int]:
-    """Rows to spoil: the last and first rows of the tokenizer's third chunk (cut as it cuts
-    them), one inside the fourth, and the file's last row."""
-    cut = _body(data)[0]
-    for _ in range(2):
-        cut = data.index(b"\n", cut + CACHE_CHUNK_BYTES) + 1
-    first_of_third = starts.index(cut)
-    return [first_of_third - 1, first_of_third, len(starts) * 7 // 8, len(starts) - 1]
+    """Rows to spoil: one inside the tokenizer's first chunk, its last row and the second chunk's
+    first (cut as it cuts them), one inside the second (the body's last chunk), the file's last.
+    """
+    cut = data.index(b"\n", _body(data)[0] + CACHE_CHUNK_BYTES) + 1
+    first_of_second = starts.index(cut)
+    return [first_of_second // 2, first_of_second - 1, first_of_second,
+            (first_of_second + len(starts)) // 2, len(starts) - 1]
 
 
 @pytest.mark.parametrize("value, what", BAD_VALUES)
@@ -215,7 +222,7 @@ def test_a_bad_value_deep_in_a_large_file_is_refused_at_its_line(big, value, wha
 ])
 def test_a_bad_row_deep_in_a_large_file_is_refused_at_its_line(big, edit, what, below):
     data, starts = big
-    for k in _deep_rows(data, starts)[:2]:  # (the last row: see the truncation test)
+    for k in _deep_rows(data, starts)[1:4]:  # (the last row: see the truncation test)
         end = data.index(b"\n", starts[k]) + 1
         spoiled = data[: starts[k]] + edit(data[starts[k] : end]) + data[end:]
         assert what in _assert_same_refusal(spoiled, 8, HEADER_LINES + 1 + k + below)
@@ -229,7 +236,7 @@ def test_a_separator_other_than_one_tab_deep_in_a_large_file_is_refused_at_its_l
         big, regular_big, separator):
     files = (big, regular_big) if b"\r" not in regular_big[0] else (regular_big,)  # big once
     for data, starts in files:
-        for k in _deep_rows(data, starts)[1:3]:
+        for k in _deep_rows(data, starts)[::2]:
             at = starts[k]
             for _ in range(3):
                 at = data.index(b"\t", at) + 1  # after the fourth value
@@ -254,7 +261,7 @@ def test_rows_of_one_layout_with_a_row_of_another_line_end(regular_big):
     data, starts = regular_big
     crlf = b"\r\n" in data
     rows = _loadtxt(data[_body(data)[0]:], 8)
-    for k in _deep_rows(data, starts)[:3]:
+    for k in _deep_rows(data, starts)[:4]:
         end = data.index(b"\n", starts[k]) + 1
         row = data[starts[k] : end]
         # the same length and digits, another line end: read when it is one, refused if not
@@ -352,7 +359,7 @@ def test_any_body_is_read_exactly_as_the_grammar_says_or_declined(rows, edits, c
     if stop <= start:
         return
     expected = _grammar(data[start:stop], 3)
-    values = int_rows(data, start, stop, 3, chunk_bytes=chunk_bytes, workers=2)
+    values = int_rows(data, start, stop, 3, chunk_bytes=chunk_bytes)
     if expected is None:
         assert values is None
         return

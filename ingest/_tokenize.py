@@ -66,7 +66,7 @@ _VALUE = re.compile(rb"[0-9]+")
 
 
 def int_rows(data: bytes, start: int, stop: int, n_cols: int, *,
-             chunk_bytes: int = CACHE_CHUNK_BYTES) -> np.ndarray | None:
+             chunk_bytes: int | None = None) -> np.ndarray | None:
     """The rows of ``data[start:stop]`` as an int64 array of shape (n_cols, n_rows), or None.
 
     Parameters
@@ -77,8 +77,8 @@ def int_rows(data: bytes, start: int, stop: int, n_cols: int, *,
         The body: from the first row's start to its last row's last digit.
     n_cols : int
         Values per row.
-    chunk_bytes : int
-        About how many bytes are tokenized at a time.
+    chunk_bytes : int, optional
+        About how many bytes are tokenized at a time (default :data:`CACHE_CHUNK_BYTES`).
 
     Returns
     -------
@@ -96,6 +96,8 @@ def int_rows(data: bytes, start: int, stop: int, n_cols: int, *,
     """
     if n_cols < 1 or stop <= start or not 48 <= data[stop - 1] <= 57:
         return None
+    if chunk_bytes is None:
+        chunk_bytes = CACHE_CHUNK_BYTES
     cuts = [start]
     while cuts[-1] + chunk_bytes < stop:
         nl = data.find(b"\n", cuts[-1] + chunk_bytes, stop)

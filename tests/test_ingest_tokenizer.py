@@ -24,7 +24,19 @@ from gonioflow.ingest._tokenize import CACHE_CHUNK_BYTES, MAX_DIGITS, _regular, 
 from gonioflow.ingest.opensignals_txt import _parse_rows, _parse_rows_general
 
 HEADER_LINES = 3  # opensignals_text writes the first line, the JSON line and "# EndOfHeader"
-ROWS = 12_000  # in the large files: two chunks of the tokenizer
+#: The tokenizer's default chunk in this module: the "large" files cross several chunks with
+#: fewer rows (the same code as with the 256 KB default, which the tests also run explicitly).
+SMALL_CHUNK_BYTES = 16_384
+ROWS = 1_500  # in the large files: about four chunks of SMALL_CHUNK_BYTES
+
+
+@pytest.fixture(autouse=True)
+def small_chunks(monkeypatch):
+    """The tokenizer's default chunk here is :data:`SMALL_CHUNK_BYTES` (callers pass none)."""
+    import gonioflow.ingest._tokenize as tokenize
+
+    monkeypatch.setattr(tokenize, "CACHE_CHUNK_BYTES", SMALL_CHUNK_BYTES)
+
 
 
 def _body(data: bytes) -> tuple[int, int]:
@@ -180,7 +192,7 @@ BAD_VALUES = [(b"12x45", "non-integer value '12x45'"), (b" 7", "non-integer valu
 
 @pytest.fixture(scope="module")
 def big():
-    """A valid 12,000-row file (2 chunks) and where each of its rows starts."""
+    """A valid ROWS-row file (several chunks) and where each of its rows starts."""
     head = {"AA": plux_header("AA", labels=("a", "b", "c", "d", "e", "f"))}
     rows = np.column_stack([np.arange(ROWS), np.arange(ROWS) // 7 % 2,
                             _rows(ROWS, 6, seed=9)[:, :6] % 60000 + 1])
@@ -193,7 +205,7 @@ def _deep_rows(data: bytes, starts: list[int]) -> list[int]:
     """Rows to spoil: one inside the tokenizer's first chunk, its last row and the second chunk's
     first (cut as it cuts them), one inside the second (the body's last chunk), the file's last.
     """
-    cut = data.index(b"\n", _body(data)[0] + CACHE_CHUNK_BYTES) + 1
+    cut = data.index(b"\n", _body(data)[0] + SMALL_CHUNK_BYTES) + 1
     first_of_second = starts.index(cut)
     return [first_of_second // 2, first_of_second - 1, first_of_second,
             (first_of_second + len(starts)) // 2, len(starts) - 1]
@@ -246,7 +258,7 @@ def test_a_separator_other_than_one_tab_deep_in_a_large_file_is_refused_at_its_l
 
 @pytest.fixture(scope="module", params=["\n", "\r\n"])
 def regular_big(request):
-    """A valid 12,000-row file whose rows all have one layout (6-digit counter, 5-digit values)."""
+    """A valid ROWS-row file whose rows all have one layout (6-digit counter, 5-digit values)."""
     head = {"AA": plux_header("AA", labels=("a", "b", "c", "d", "e", "f"))}
     rows = np.column_stack([np.arange(10**5, 10**5 + ROWS), np.arange(ROWS) // 7 % 2,
                             _rows(ROWS, 6, seed=5)[:, :6] % 50000 + 10000])

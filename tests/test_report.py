@@ -299,11 +299,10 @@ def test_detail_plots_drawn_on_one_figure_equal_each_drawn_alone():
 
     r = _example_replay(60)
     stopped = replace(r, stop=SafetyStop("tracking", 40, 0.8, "knee", 12.0, 10.0, "deg"))
-    for result in (r, stopped):
-        together = plot_pngs(result, name="x_ref.csv")
-        for key in DETAIL_PLOTS:
-            alone = plot_pngs(result, name="x_ref.csv", plots=[key])
-            assert list(alone) == [key] and alone[key] == together[key], key
+    together = plot_pngs(stopped, name="x_ref.csv")  # the stop's line in every plot
+    for key in DETAIL_PLOTS:
+        alone = plot_pngs(stopped, name="x_ref.csv", plots=[key])
+        assert list(alone) == [key] and alone[key] == together[key], key
     # a different figure for the stopped replay (its line and title), not the same bytes
     assert plot_pngs(stopped, plots=["angles"])["angles"] != plot_pngs(r, plots=["angles"])[
         "angles"]

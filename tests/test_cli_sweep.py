@@ -172,6 +172,8 @@ def _free_port() -> int:
     (["--foot-link-m", "-1"], "--foot-link-m"),
     (["--foot-link-m", "table1"], "--foot-link-m"),
     (["--chunk-size", "0"], "--chunk-size"),
+    (["--connect-timeout-s", "0"], "--connect-timeout-s"),
+    (["--connect-timeout-s", "nan"], "--connect-timeout-s"),
 ])
 def test_bad_options_are_one_line_refusals(refs, tmp_path, capsys, extra, message):
     code, out = _sweep([refs[0], "-o", tmp_path / "x", *extra], capsys)
@@ -189,9 +191,10 @@ def test_existing_sweep_missing_reference_and_unreachable_scheduler(refs, tmp_pa
     assert code == 2 and "nope.csv" in out.err and not (tmp_path / "b").exists()
     pytest.importorskip("distributed")
     code, out = _sweep([refs[0], "-o", tmp_path / "c", "--heights", "1.7", "--masses", "70",
-                        "--scheduler", f"tcp://127.0.0.1:{_free_port()}"], capsys)
+                        "--scheduler", f"tcp://127.0.0.1:{_free_port()}",
+                        "--connect-timeout-s", "0.5"], capsys)
     assert code == 2 and "127.0.0.1" in out.err and len(out.err.strip().splitlines()) == 1
-    assert "within" in out.err  # the connect timeout ended the wait (not a hang)
+    assert "within 0.5 s" in out.err  # the connect timeout ended the wait (not a hang)
 
 
 def test_resume_refuses_a_changed_sidecar_or_gonioflow(refs, tmp_path, capsys):

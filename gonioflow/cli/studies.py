@@ -15,8 +15,9 @@ from typing import TYPE_CHECKING
 import click
 
 from gonioflow.cli.replay_options import replay_options
-from gonioflow.cli.types import ROM_POLICY
+from gonioflow.cli.types import ROM_POLICY, FiniteFloat
 from gonioflow.errors import InputError
+from gonioflow.studies.executors import DASK_CONNECT_TIMEOUT_S
 
 if TYPE_CHECKING:
     from gonioflow.replay.setup import ReplaySettings
@@ -65,6 +66,10 @@ def axis_options(*, heights: str = SWEEP_HEIGHTS, masses: str = SWEEP_MASSES,
                      help="An existing Dask scheduler, tcp://HOST:8786."),
         click.option("--dask-local", type=int, default=None,
                      help="Start a Dask LocalCluster with this many workers."),
+        click.option("--connect-timeout-s", type=FiniteFloat(min=0.0, min_open=True),
+                     default=DASK_CONNECT_TIMEOUT_S, show_default=True,
+                     help="With --scheduler: how long the scheduler has to answer and then "
+                          "to have a worker, s (a refusal naming it, not a hang)."),
         click.option("--chunk-size", type=int, default=chunk_size, show_default=True,
                      help=chunk_help),
     ]
@@ -78,8 +83,14 @@ def axis_options(*, heights: str = SWEEP_HEIGHTS, masses: str = SWEEP_MASSES,
 
 
 def execution_from_options(executor: str | None, workers: int | None, scheduler: str | None,
-                           dask_local: int | None, chunk_size: int) -> dict:
-    """How to run the tasks, from the command's options, or a one-line refusal."""
+                           dask_local: int | None, chunk_size: int,
+                           connect_timeout_s: float = DASK_CONNECT_TIMEOUT_S) -> dict:
+    """How to run the tasks, from the command's options, or a one-line refusal.
+
+    The keys ``executor``, ``workers``, ``scheduler``, ``dask_local`` and
+    ``connect_timeout_s`` are :func:`~gonioflow.studies.executors.run_tasks`' keywords
+    (:func:`run_tasks_options`); ``chunk_size`` is the planner's.
+    """
     if chunk_size < 1:
         raise InputError("--chunk-size", f"must be >= 1, got {chunk_size}")
     if workers is not None and workers < 1:
@@ -108,7 +119,14 @@ def execution_from_options(executor: str | None, workers: int | None, scheduler:
     except (ValueError, ExecutorError) as exc:
         raise InputError("--" + ("scheduler" if scheduler else "executor"), str(exc)) from None
     return {"executor": executor, "workers": workers, "scheduler": scheduler,
-            "dask_local": dask_local, "chunk_size": chunk_size}
+            "dask_local": dask_local, "connect_timeout_s": float(connect_timeout_s),
+            "chunk_size": chunk_size}
+
+
+def run_tasks_options(execution: dict) -> dict:
+    """The keywords of :func:`~gonioflow.studies.executors.run_tasks` in ``execution``."""
+    return {k: execution[k] for k in ("executor", "workers", "scheduler", "dask_local",
+                                      "connect_timeout_s")}
 
 
 def settings_from_options(replay_settings: ReplaySettings,

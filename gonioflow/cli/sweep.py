@@ -23,6 +23,7 @@ from gonioflow.cli.studies import (
     execution_from_options,
     load_references,
     portable_source,
+    run_tasks_options,
     settings_from_options,
 )
 from gonioflow.errors import InputError
@@ -61,8 +62,8 @@ _PAPER = ReplaySettings()  # the gains' defaults: the paper's (Table 1)
 def sweep(references: tuple[Path, ...], output: Path, heights: str, masses: str, sexes: str,
           replay_settings: ReplaySettings, fivebar_geometry: str | None, on_rom_violation: str,
           executor: str | None, workers: int | None, scheduler: str | None, dask_local: int | None,
-          chunk_size: int, kp: str, td_s: str, model_mass_error: str, resume: bool,
-          traces: bool) -> None:
+          connect_timeout_s: float, chunk_size: int, kp: str, td_s: str, model_mass_error: str,
+          resume: bool, traces: bool) -> None:
     """Replay each exercise for every subject, gain and model error; summarize where it fails.
 
     REFERENCES are Reference CSVs (each with its sidecar); without any, the six exercises of
@@ -89,7 +90,8 @@ def sweep(references: tuple[Path, ...], output: Path, heights: str, masses: str,
             chunk_size = stored["chunk_size"]
         if "traces" not in given and isinstance(stored.get("traces"), bool):
             traces = stored["traces"]
-    execution = execution_from_options(executor, workers, scheduler, dask_local, chunk_size)
+    execution = execution_from_options(executor, workers, scheduler, dask_local, chunk_size,
+                                       connect_timeout_s)
     try:
         axes = SweepAxes(heights_m=parse_axis(heights, name="--heights"),
                          masses_kg=parse_axis(masses, name="--masses"),
@@ -284,10 +286,7 @@ def run_sweep(output: Path, refs: dict[str, Reference | str], cases: list[SweepC
         progress.update(done_cases)
         try:
             for k, rows in run_tasks(run_task, [tasks[i] for i in pending],
-                                     executor=execution["executor"],
-                                     workers=execution["workers"],
-                                     scheduler=execution["scheduler"],
-                                     dask_local=execution["dask_local"]):
+                                     **run_tasks_options(execution)):
                 index = pending[k]
                 if traces:
                     _write_traces(output / TRACES_DIR, rows)

@@ -21,6 +21,7 @@ from gonioflow.cli.studies import (
     execution_from_options,
     load_references,
     portable_source,
+    run_tasks_options,
     settings_from_options,
 )
 from gonioflow.errors import InputError
@@ -66,9 +67,9 @@ CANDIDATES_CSV = "tune_candidates.csv"
 def tune(references: tuple[Path, ...], output: Path, heights: str, masses: str, sexes: str,
          replay_settings: ReplaySettings, fivebar_geometry: str | None,
          on_rom_violation: str, executor: str | None,
-         workers: int | None, scheduler: str | None, dask_local: int | None, chunk_size: int,
-         model_mass_error: str, kp_range: str, td_range: str, grid: int, rounds: int,
-         zoom: int, min_damping: float) -> None:
+         workers: int | None, scheduler: str | None, dask_local: int | None,
+         connect_timeout_s: float, chunk_size: int, model_mass_error: str, kp_range: str,
+         td_range: str, grid: int, rounds: int, zoom: int, min_damping: float) -> None:
     """Search Kp and Td: the lowest worst normalized ISE with no motor ever saturated.
 
     REFERENCES are Reference CSVs (each with its sidecar); without any, the bundled session's
@@ -95,7 +96,8 @@ def tune(references: tuple[Path, ...], output: Path, heights: str, masses: str, 
     from gonioflow.studies.sweep import SweepError, parse_axis
     from gonioflow.studies.tune import TuneError, check_search, check_subjects, subject_grid
 
-    execution = execution_from_options(executor, workers, scheduler, dask_local, chunk_size)
+    execution = execution_from_options(executor, workers, scheduler, dask_local, chunk_size,
+                                       connect_timeout_s)
     settings = settings_from_options(replay_settings, fivebar_geometry)
     try:
         sex_list = tuple(s.strip() for s in sexes.split(",") if s.strip())
@@ -200,9 +202,7 @@ def _runner(execution: dict):
     from gonioflow.studies.sweep import run_task
 
     def run(tasks):
-        done = dict(run_tasks(run_task, tasks, executor=execution["executor"],
-                              workers=execution["workers"], scheduler=execution["scheduler"],
-                              dask_local=execution["dask_local"]))
+        done = dict(run_tasks(run_task, tasks, **run_tasks_options(execution)))
         return [done[i] for i in range(len(tasks))]
 
     return run

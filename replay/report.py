@@ -32,7 +32,7 @@ import numpy as np
 
 from gonioflow.joints import ANGLE_COLUMNS, JOINTS
 from gonioflow.pages import banner, details, figure, flatten, fmt, heading, label, page, table
-from gonioflow.plotting import display_name, legend_below, margins_in, png_bytes, pyplot
+from gonioflow.plotting import axes_title, display_name, legend_below, margins_in, png_bytes, pyplot
 from gonioflow.replay.loop import ReplayResult
 
 TRACE_COLUMNS = (
@@ -461,14 +461,14 @@ def overlay_figure(result: ReplayResult, *, backrest_deg: float | None,
             ax.axhspan(rmin - big, rmin, color="tab:red", alpha=0.12, lw=0)
             title += f"\nROM {rmin:.0f}..{rmax:.0f} deg"
         ax.set_ylim(y0, y1)
-        ax.set_title(title, fontsize=10)
+        axes_title(ax, title, fontsize=10)
         ax.grid(alpha=0.3)
         _shade_violations(ax, [v for v in violations if v.get("kind") in ("rom", "tracking")],
                           j)
         tx = axes[1, k]
         _torque(tx, t, r, k)
         _shade_violations(tx, [v for v in violations if v.get("kind") == "saturation"], j)
-        tx.set_title(f"{j} motor torque (N m)", fontsize=10)
+        axes_title(tx, f"{j} motor torque (N m)", fontsize=10)
         tx.set_xlabel("time (s)")
         tx.grid(alpha=0.3)
         if r.stop is not None:
@@ -510,7 +510,7 @@ def thumbnail_png(result: ReplayResult, *, backrest_deg: float | None,
                 alpha=0.45)
     ax.plot(r.time_s, desired[:, k], "--", color="tab:blue", lw=1.5)
     ax.plot(r.time_s, actual[:, k], color="tab:red", lw=1.2)
-    ax.set_title((CLINICAL_NAMES[JOINTS[k]] if clinical else f"q{k + 1} {JOINTS[k]}")
+    axes_title(ax, (CLINICAL_NAMES[JOINTS[k]] if clinical else f"q{k + 1} {JOINTS[k]}")
                  + " (deg)", fontsize=12)
     ax.set_xlabel("time (s)", fontsize=11)
     ax.tick_params(labelsize=10)
@@ -672,7 +672,7 @@ def leg_png(result: ReplayResult, lengths_m, *, instants: int = 6,
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal")
-        ax.set_title(f"t = {r.time_s[k]:.2f} s", fontsize=11)
+        axes_title(ax, f"t = {r.time_s[k]:.2f} s", fontsize=11)
         ax.set_xlabel("x (m)", fontsize=10)
         ax.set_ylabel("y (m)", fontsize=10)
         ax.tick_params(labelsize=9)

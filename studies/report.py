@@ -35,7 +35,7 @@ from gonioflow.joints import JOINTS
 from gonioflow.pages import banner, details, figure, flatten, fmt, page
 from gonioflow.pages import escape as esc
 from gonioflow.pages import table as html_table
-from gonioflow.plotting import margins_in, png_bytes, pyplot
+from gonioflow.plotting import axes_title, margins_in, png_bytes, pyplot
 from gonioflow.studies.summary import CRITERIA, heatmap_grid
 
 if TYPE_CHECKING:
@@ -120,7 +120,7 @@ def _panels_png(table: pd.DataFrame, exercise: str, panels: list[tuple[str, str]
         image = ax.imshow(np.ma.masked_invalid(grid), origin="lower", aspect="auto",
                           cmap=cmap, norm=norm, interpolation="nearest")
         _ticks(ax, heights, masses, ylabel=ax is axes[0][0])
-        ax.set_title(name, fontsize=9)
+        axes_title(ax, name, fontsize=9)
         _outline(ax, status["_in_range"], color="white", lw=1.2, ls="--")
         if limit_pct is not None:
             _outline(ax, np.nan_to_num(grid, nan=-np.inf) >= limit_pct, color="black", lw=2.2)

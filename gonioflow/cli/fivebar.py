@@ -599,7 +599,7 @@ def _spread_instants(xe: np.ndarray, ye: np.ndarray, count: int) -> np.ndarray:
 
 def fivebar_png(traj, geometry, rho1: np.ndarray, *, title: str, instants: int = 5) -> bytes:
     """PNG bytes: the heel path, and the linkage and the leg at a few instants over it."""
-    from gonioflow.plotting import png_bytes, pyplot
+    from gonioflow.plotting import axes_title, png_bytes, pyplot
 
     plt = pyplot()
     g = geometry
@@ -629,7 +629,7 @@ def fivebar_png(traj, geometry, rho1: np.ndarray, *, title: str, instants: int =
     ax.set_ylabel("y (m)")
     # beside the axes, never over the linkage
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, fontsize=8)
-    ax.set_title(f"{title}: five-bar linkage (thin) and leg (wide)\n" + margins_text(traj),
+    axes_title(ax, f"{title}: five-bar linkage (thin) and leg (wide)\n" + margins_text(traj),
                  fontsize=9)
     fig.tight_layout()
     return png_bytes(fig)
@@ -641,7 +641,7 @@ def dynamics_png(time_s: np.ndarray, q: np.ndarray, dq: np.ndarray, tau: np.ndar
 
     The paper's Figs. 4 (joint angles and rates) and 5 (torques); legends beside the axes.
     """
-    from gonioflow.plotting import png_bytes, pyplot
+    from gonioflow.plotting import axes_title, png_bytes, pyplot
 
     plt = pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
@@ -657,7 +657,7 @@ def dynamics_png(time_s: np.ndarray, q: np.ndarray, dq: np.ndarray, tau: np.ndar
         ax.grid(alpha=0.3)
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
     axes[2].set_xlabel("time (s)")
-    axes[0].set_title(f"{title}: five-bar joints and actuator torques"
+    axes_title(axes[0], f"{title}: five-bar joints and actuator torques"
                       + (f"\n{note}" if note else ""), fontsize=9)
     fig.tight_layout()
     return png_bytes(fig)

@@ -267,7 +267,7 @@ def _legend(ax) -> None:
 
 def plots(run: FiveBarRun, *, title: str) -> dict[str, bytes]:
     """joints.png, torque.png, margins.png (legends beside the axes, never over the data)."""
-    from gonioflow.plotting import png_bytes, pyplot
+    from gonioflow.plotting import axes_title, png_bytes, pyplot
 
     plt = pyplot()
     r, sup, t = run.result, run.supervision, run.result.time_s
@@ -290,7 +290,7 @@ def plots(run: FiveBarRun, *, title: str) -> dict[str, bytes]:
         ax.grid(alpha=0.3)
         _legend(ax)
     axes[2].set_xlabel("time (s)")
-    axes[0].set_title(f"{title}: five-bar actuators and the leg, desired and actual", fontsize=9)
+    axes_title(axes[0], f"{title}: five-bar actuators and the leg, desired and actual", fontsize=9)
     fig.tight_layout()
     out["joints.png"] = png_bytes(fig)
 
@@ -307,7 +307,7 @@ def plots(run: FiveBarRun, *, title: str) -> dict[str, bytes]:
     ax.set_ylabel("torque (N m)")
     ax.grid(alpha=0.3)
     _legend(ax)
-    ax.set_title(f"{title}: actuator torques", fontsize=9)
+    axes_title(ax, f"{title}: actuator torques", fontsize=9)
     fig.tight_layout()
     out["torque.png"] = png_bytes(fig)
 
@@ -328,7 +328,7 @@ def plots(run: FiveBarRun, *, title: str) -> dict[str, bytes]:
     for ax in axes:
         ax.grid(alpha=0.3)
         _legend(ax)
-    axes[0].set_title(f"{title}: singularity and workspace margins", fontsize=9)
+    axes_title(axes[0], f"{title}: singularity and workspace margins", fontsize=9)
     fig.tight_layout()
     out["margins.png"] = png_bytes(fig)
     return out

@@ -121,7 +121,7 @@ def _trial_png(result) -> bytes:
     """PNG bytes: the three joint angles of one trial against time, with the held reference."""
     import numpy as np
 
-    from gonioflow.plotting import png_bytes, pyplot
+    from gonioflow.plotting import axes_title, png_bytes, pyplot
     from gonioflow.sim.controller import MODES
 
     plt = pyplot()
@@ -132,7 +132,7 @@ def _trial_png(result) -> bytes:
         ax.plot(run.time_s, np.degrees(run.q_ref[:, k]), color="tab:blue", lw=1.0, ls="--",
                 label="reference (hold)")
         ax.set_ylabel(f"q{k + 1} {JOINT_NAMES[k]} (deg)")
-        ax.set_title(f"normalized ISE {_g(result.ise_deg2[k])} deg^2 "
+        axes_title(ax, f"normalized ISE {_g(result.ise_deg2[k])} deg^2 "
                      f"(paper {_g(t.paper_ise_deg2[k])})", fontsize=9, loc="right")
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)

@@ -98,6 +98,29 @@ def _init_local_worker(parent_pid: int) -> None:
     _exit_when_orphaned(parent_pid)
 
 
+def _init_pool_worker(parent_pid: int) -> None:
+    """Initializer of a process-pool worker: as a local worker, and it exits without teardown.
+
+    A worker that has drawn plots and run the compiled kernel spends most of a second in the
+    interpreter's teardown (freeing every module's objects) once the pool is shut down, and the
+    pool's shutdown waits for it. Every task's files are closed and its result sent by then,
+    so the last exit handler (this one, registered first) flushes the standard streams and
+    ends the process with ``os._exit(0)`` (the pool never reads a worker's exit code).
+    """
+    import atexit
+    import sys
+
+    _init_local_worker(parent_pid)
+
+    def exit_now() -> None:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(0)
+
+    atexit.register(exit_now)
+
+
 def _dask_worker_preload(parent_pid: int) -> str:
     """The text of the preload script each local Dask worker process runs at start."""
     return (f"from gonioflow.studies.executors import _init_local_worker\n"
@@ -263,9 +286,10 @@ def _run_process(fn: Callable[[Any], Any], tasks: Iterable[Any],
     if first is None:
         return
     todo = itertools.chain([first], todo)
-    # Workers ignore SIGINT and exit when this process dies (see _init_local_worker).
+    # Workers ignore SIGINT, exit when this process dies and skip the teardown (see
+    # _init_pool_worker).
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_init_local_worker, initargs=(os.getpid(),))
+                               initializer=_init_pool_worker, initargs=(os.getpid(),))
     pending: dict[Future[Any], int] = {}
     finished = False
 

@@ -102,7 +102,7 @@ def _parse(data: bytes, *, source: str, allow_truncated: bool, rate_hz: float | 
     """Dispatch on the detected format (see :func:`parse_recording`)."""
     data = _as_utf8_text(data, source)
     kind = detect_format(data[:4096])
-    if kind == "empty" or not data.strip():
+    if kind == "empty" or not data or data.isspace():  # (strip() would copy the file)
         raise InputError(source, "empty file")
     if kind == "opensignals-txt":
         from gonioflow.ingest.opensignals_txt import parse_opensignals_txt

@@ -49,9 +49,9 @@ def digital_events(device: Device) -> list[Event]:
     >>> [(e.time_s, e.source, e.row) for e in digital_events(dev)]
     [(0.001, 'DI', 1), (0.003, 'DI', 3)]
     """
-    t = device.time_s
-    events = [
-        Event(float(t[i]), device.name, line, int(i))
+    index, rate_hz = device.sample_index, float(device.sampling_rate_hz)
+    events = [  # the time of the edge rows only (device.time_s is one float per row)
+        Event(float(index[i] / rate_hz), device.name, line, int(i))
         for line in INPUT_LINES
         if line in device.digital
         for i in rising_edges(device.digital[line])

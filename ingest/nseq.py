@@ -66,26 +66,28 @@ def sample_index_from_nseq(nseq: np.ndarray, *, bits: int | None) -> np.ndarray:
     nseq = np.asarray(nseq, dtype=np.int64)
     if nseq.size == 0:
         return np.zeros(0, dtype=np.int64)
-    steps = np.diff(nseq)
+    # The steps are computed, checked and summed in the output's own memory: a recording's
+    # counter is a row of millions, and each temporary of that size is memory at the peak.
+    out = np.empty(nseq.size, dtype=np.int64)
+    out[0] = 0
+    steps = out[1:]
+    np.subtract(nseq[1:], nseq[:-1], out=steps)
     if bits is None:
-        bad = np.flatnonzero((steps <= 0) | (steps > MAX_STEP))
-        if bad.size:
-            row = int(bad[0]) + 1
+        if steps.size and (steps.min() <= 0 or steps.max() > MAX_STEP):
+            row = int(np.flatnonzero((steps <= 0) | (steps > MAX_STEP))[0]) + 1
             how = "does not increase" if steps[row - 1] <= 0 else "jumps implausibly far"
             raise CounterError(f"nSeq {how} ({int(nseq[row - 1])} then {int(nseq[row])})", row)
     else:
         period = 1 << bits
-        steps = (steps - 1) % period + 1
-        if bits >= 16:
-            bad = np.flatnonzero(steps > period // 2)
-            if bad.size:
-                row = int(bad[0]) + 1
-                what = "repeats" if steps[row - 1] == period else "goes backwards"
-                raise CounterError(f"nSeq {what} ({int(nseq[row - 1])} then {int(nseq[row])})",
-                                   row)
-    out = np.empty(nseq.size, dtype=np.int64)
-    out[0] = 0
-    np.cumsum(steps, out=out[1:])
+        steps -= 1  # (steps - 1) % period + 1: a step of 1..period
+        steps %= period
+        steps += 1
+        if bits >= 16 and steps.size and steps.max() > period // 2:
+            row = int(np.flatnonzero(steps > period // 2)[0]) + 1
+            what = "repeats" if steps[row - 1] == period else "goes backwards"
+            raise CounterError(f"nSeq {what} ({int(nseq[row - 1])} then {int(nseq[row])})",
+                               row)
+    np.cumsum(steps, out=steps)
     return out
 
 

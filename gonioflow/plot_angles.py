@@ -1,6 +1,6 @@
 """The conditioning plot of ``gonioflow angles --plot``: raw, calibrated and filtered angles.
 
-matplotlib is imported only when a plot is asked for, through :func:`gonioflow.plotting.pyplot`
+matplotlib is imported only when a plot is asked for, through :func:`gonioflow.plotting.panels`
 (the Agg backend: no display needed). The title names the recording by its file name
 (:func:`gonioflow.plotting.display_name`), so a long path is never cut.
 """
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from gonioflow.angles_csv import ANGLE_NAMES
 from gonioflow.ingest.transfer import nominal_gonio_deg
-from gonioflow.plotting import display_name, margins_in, png_bytes, pyplot
+from gonioflow.plotting import display_name, margins_in, panels, png_bytes
 
 
 def conditioning_png(rec, cal, result) -> bytes:
@@ -35,10 +35,10 @@ def conditioning_png(rec, cal, result) -> bytes:
     >>> conditioning_png(ex.recording, cal, angles_frame(ex.recording, cal))[:4]
     b'\\x89PNG'
     """
-    plt = pyplot()
     dev = rec.devices[0]
     names = [name for name in ANGLE_NAMES if name in result.frame.columns]  # joints calibrated
-    fig, axes = plt.subplots(len(names), 1, figsize=(10, 8), sharex=True, squeeze=False)
+    fig, axes = panels(len(names), 1, figsize=(10, 8), sharex=True, squeeze=False,
+                       reuse="conditioning")  # made once per process (plotting.panels)
     for k, (ax, name) in enumerate(zip(axes[:, 0], names, strict=True)):
         jc = cal.joints[name.split("_")[0]]
         ch = dev.channels[dev.channel(jc.channel)]
@@ -58,4 +58,4 @@ def conditioning_png(rec, cal, result) -> bytes:
     fig.suptitle(f"{display_name(rec.source)}: {filt['order']}th-order Butterworth, "
                  f"{filt['cutoff_hz']:g} Hz, zero-phase")
     margins_in(fig, left=0.9, right=0.15, top=0.45, bottom=0.55, hspace=0.12)
-    return png_bytes(fig, dpi=100)
+    return png_bytes(fig, dpi=100, close=False)

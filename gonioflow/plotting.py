@@ -17,7 +17,11 @@ import io
 from pathlib import PurePath
 from typing import Any
 
-__all__ = ["axes_title", "display_name", "legend_below", "margins_in", "png_bytes", "pyplot"]
+__all__ = ["axes_title", "display_name", "legend_below", "margins_in", "panels", "png_bytes",
+           "pyplot"]
+
+#: The figures :func:`panels` hands out again, by their key (one of each shape per process).
+_REUSED: dict[tuple, tuple[Any, Any]] = {}
 
 
 def pyplot() -> Any:
@@ -50,6 +54,58 @@ def png_bytes(fig: Any, *, dpi: int = 100, close: bool = True) -> bytes:
     if close:
         pyplot().close(fig)
     return buf.getvalue()
+
+
+def panels(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float],
+           reuse: str | None = None, **kwargs: Any) -> tuple[Any, Any]:
+    """``nrows x ncols`` panels, on a new figure or, with ``reuse``, on a figure made once.
+
+    Without ``reuse``: ``pyplot().subplots(nrows, ncols, figsize=figsize, **kwargs)``, a new
+    figure the caller closes. With ``reuse`` (a name, such as ``"overlay"``): this process's
+    figure of that name and shape, made the first time and handed back every later time
+    cleared of everything drawn on it (lines, patches, collections, texts, legends; limits
+    autoscaled again, the colour cycle restarted, every panel visible). Drawing the same plot
+    on it gives the same picture as on a new figure (the tests compare the PNG bytes) at about
+    half the cost: its panels and their ticks are made once. Such a figure is not pyplot's:
+    never close it, draw the next plot on it (:func:`png_bytes` with ``close=False``); the
+    last plot's data stays referenced until then. Not for threads drawing at once.
+
+    Examples
+    --------
+    >>> fig, ax = panels(figsize=(4.0, 3.0), reuse="example")
+    >>> _ = ax.plot([0, 1], [0, 2])
+    >>> first = png_bytes(fig, dpi=50, close=False)
+    >>> again, ax2 = panels(figsize=(4.0, 3.0), reuse="example")
+    >>> again is fig, ax2 is ax, len(ax2.lines)
+    (True, True, 0)
+    >>> _ = ax2.plot([0, 1], [0, 2])
+    >>> png_bytes(again, dpi=50, close=False) == first
+    True
+    """
+    if reuse is None:
+        return pyplot().subplots(nrows, ncols, figsize=figsize, **kwargs)
+    key = (reuse, nrows, ncols, tuple(figsize), repr(sorted(kwargs.items())))
+    made = _REUSED.get(key)
+    if made is None:
+        from matplotlib.figure import Figure
+
+        pyplot()  # the Agg backend
+        fig = Figure(figsize=figsize)
+        made = _REUSED[key] = (fig, fig.subplots(nrows, ncols, **kwargs))
+        return made
+    fig, axes = made
+    for legend in list(fig.legends):
+        legend.remove()
+    for ax in fig.axes:
+        for artist in [*ax.lines, *ax.patches, *ax.collections, *ax.texts, *ax.images]:
+            artist.remove()
+        if ax.get_legend() is not None:
+            ax.get_legend().remove()
+        ax.relim()
+        ax.set_autoscale_on(True)
+        ax.set_prop_cycle(None)  # the next line takes the first colour again
+        ax.set_visible(True)
+    return made
 
 
 def axes_title(ax: Any, text: str, **kwargs: Any) -> Any:

@@ -32,7 +32,14 @@ import numpy as np
 
 from gonioflow.joints import ANGLE_COLUMNS, JOINTS
 from gonioflow.pages import banner, details, figure, flatten, fmt, heading, label, page, table
-from gonioflow.plotting import axes_title, display_name, legend_below, margins_in, png_bytes, pyplot
+from gonioflow.plotting import (
+    axes_title,
+    display_name,
+    legend_below,
+    margins_in,
+    panels,
+    png_bytes,
+)
 from gonioflow.replay.loop import ReplayResult
 
 TRACE_COLUMNS = (
@@ -390,7 +397,7 @@ def overlay_png(result: ReplayResult, *, backrest_deg: float | None,
                 rom_deg: dict[str, tuple[float, float] | None] | None = None,
                 demonstration: Demonstration | None = None, name: str | None = None,
                 violations: Sequence[dict] = ()) -> bytes:
-    """:func:`overlay_figure` as PNG bytes (90 dpi: 1080 x 486 px).
+    """:func:`overlay_figure` as PNG bytes (90 dpi: 1080 x 486 px), drawn on a reused figure.
 
     Examples
     --------
@@ -400,13 +407,14 @@ def overlay_png(result: ReplayResult, *, backrest_deg: float | None,
     """
     return png_bytes(overlay_figure(result, backrest_deg=backrest_deg, rom_deg=rom_deg,
                                     demonstration=demonstration, name=name,
-                                    violations=violations), dpi=90)
+                                    violations=violations, reuse=OVERLAY_PLOT),
+                     dpi=90, close=False)
 
 
 def overlay_figure(result: ReplayResult, *, backrest_deg: float | None,
                    rom_deg: dict[str, tuple[float, float] | None] | None = None,
                    demonstration: Demonstration | None = None, name: str | None = None,
-                   violations: Sequence[dict] = ()):
+                   violations: Sequence[dict] = (), reuse: str | None = None):
     """The report's figure: per joint the angles over its motor's torque, one column per joint.
 
     Top row: the recorded demonstration (grey), the robot's reference (blue, dashed) and the
@@ -414,7 +422,8 @@ def overlay_figure(result: ReplayResult, *, backrest_deg: float | None,
     deg) when ``backrest_deg`` is known, else in robot joint angles; the range of motion beyond
     ``rom_deg`` as red bands. Bottom row: the motor torque (N m) against its saturation
     (orange, dashed). The verdict's violations are shaded in their joint's panels; one legend,
-    below the panels.
+    below the panels. ``reuse``: draw on this process's figure of that name
+    (:func:`gonioflow.plotting.panels`), not on a new one to be closed.
 
     Examples
     --------
@@ -422,9 +431,9 @@ def overlay_figure(result: ReplayResult, *, backrest_deg: float | None,
     >>> fig = overlay_figure(r, backrest_deg=180.0, name="/a/long/path/x_ref.csv")
     >>> fig.get_suptitle()
     'x_ref.csv: clinical angles and motor torques'
+    >>> from gonioflow.plotting import pyplot
     >>> pyplot().close(fig)
     """
-    plt = pyplot()
     r = result
     t = r.time_s
     clinical = backrest_deg is not None
@@ -432,7 +441,8 @@ def overlay_figure(result: ReplayResult, *, backrest_deg: float | None,
         desired, actual = clinical_deg(r.q_ref, backrest_deg), clinical_deg(r.q, backrest_deg)
     else:
         desired, actual = np.degrees(r.q_ref), np.degrees(r.q)
-    fig, axes = plt.subplots(2, 3, figsize=(12, 5.4), sharex=True, height_ratios=[1.6, 1])
+    fig, axes = panels(2, 3, figsize=(12, 5.4), sharex=True, height_ratios=[1.6, 1],
+                       reuse=reuse)
     for k, j in enumerate(JOINTS):
         ax = axes[0, k]
         series = [desired[:, k], actual[:, k]]
@@ -498,13 +508,12 @@ def thumbnail_png(result: ReplayResult, *, backrest_deg: float | None,
     >>> thumbnail_png(r, backrest_deg=180.0)[:4]
     b'\\x89PNG'
     """
-    plt = pyplot()
     r = result
     clinical = backrest_deg is not None
     desired = clinical_deg(r.q_ref, backrest_deg) if clinical else np.degrees(r.q_ref)
     actual = clinical_deg(r.q, backrest_deg) if clinical else np.degrees(r.q)
     k = JOINTS.index(joint) if joint in JOINTS else int(np.argmax(np.ptp(desired, axis=0)))
-    fig, ax = plt.subplots(figsize=(4.0, 2.5))
+    fig, ax = panels(figsize=(4.0, 2.5), reuse=THUMBNAIL_PLOT)
     if demonstration is not None:
         ax.plot(demonstration.time_s, demonstration.angles_deg[:, k], color="0.5", lw=4.5,
                 alpha=0.45)
@@ -516,7 +525,7 @@ def thumbnail_png(result: ReplayResult, *, backrest_deg: float | None,
     ax.tick_params(labelsize=10)
     ax.grid(alpha=0.3)
     margins_in(fig, left=0.5, right=0.12, top=0.32, bottom=0.5)
-    return png_bytes(fig, dpi=80)
+    return png_bytes(fig, dpi=80, close=False)
 
 
 def plot_pngs(result: ReplayResult, *, lengths_m=None, name: str | None = None,
@@ -528,8 +537,8 @@ def plot_pngs(result: ReplayResult, *, lengths_m=None, name: str | None = None,
     and foot lengths, m) also ``leg``, the stick figure of :func:`leg_png`. ``name`` (the
     reference's file; only its name is shown) starts each title. The legend is below the
     panels, never over the data. ``plots`` picks some of :data:`DETAIL_PLOTS`. The plots are
-    drawn one after the other on one figure (its panels and ticks made once), each on panels
-    cleared of the one before.
+    drawn one after the other on one reused figure (:func:`gonioflow.plotting.panels`: its
+    panels and their ticks made once per process), each on panels cleared of the one before.
 
     Examples
     --------
@@ -538,8 +547,6 @@ def plot_pngs(result: ReplayResult, *, lengths_m=None, name: str | None = None,
     >>> sorted(pngs), pngs["angles"][:8] == b"\\x89PNG\\r\\n\\x1a\\n"
     (['angles', 'error', 'torque', 'velocity'], True)
     """
-    plt = pyplot()
-
     r = result
     t = r.time_s
     deg = np.degrees
@@ -559,30 +566,20 @@ def plot_pngs(result: ReplayResult, *, lengths_m=None, name: str | None = None,
     unknown = [p for p in plots if p not in specs]
     if unknown:
         raise ValueError(f"unknown plot(s) {unknown}: one of {', '.join(DETAIL_PLOTS)}")
-    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-    for ax in axes:
-        ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("time (s)")
-    try:
-        for key in plots:
-            what, ylabel, draw = specs[key]
-            for j, ax in enumerate(axes):
-                for artist in [*ax.lines, *ax.patches, *ax.collections]:
-                    artist.remove()  # the plot before's: the panels are as new
-                ax.relim()
-                draw(j, ax)
-                ax.set_ylabel(f"q{j + 1} {JOINTS[j]}\n{ylabel}", fontsize=8)
-                if r.stop is not None:
-                    ax.axvline(r.stop.time_s, color="k", lw=1.0, ls=":", label="safety stop")
-            for legend in list(fig.legends):
-                legend.remove()
-            rows = legend_below(fig, axes)
-            margins_in(fig, left=0.85, right=0.15, top=0.4, bottom=0.5 + 0.22 * rows,
-                       hspace=0.1)
-            fig.suptitle(_title(name, what, r.stop))
-            out[key] = png_bytes(fig, dpi=80, close=False)
-    finally:
-        plt.close(fig)
+    for key in plots:
+        what, ylabel, draw = specs[key]
+        fig, axes = panels(3, 1, figsize=(9, 7), sharex=True, reuse="detail")
+        for j, ax in enumerate(axes):
+            ax.grid(alpha=0.3)
+            draw(j, ax)
+            ax.set_ylabel(f"q{j + 1} {JOINTS[j]}\n{ylabel}", fontsize=8)
+            if r.stop is not None:
+                ax.axvline(r.stop.time_s, color="k", lw=1.0, ls=":", label="safety stop")
+        axes[-1].set_xlabel("time (s)")
+        rows = legend_below(fig, axes)
+        margins_in(fig, left=0.85, right=0.15, top=0.4, bottom=0.5 + 0.22 * rows, hspace=0.1)
+        fig.suptitle(_title(name, what, r.stop))
+        out[key] = png_bytes(fig, dpi=80, close=False)
     if lengths_m is not None:
         out[LEG_PLOT] = leg_png(result, lengths_m, name=name)
     return out
@@ -647,8 +644,6 @@ def leg_png(result: ReplayResult, lengths_m, *, instants: int = 6,
     >>> leg_png(r, NukawaModel.table1().lengths_m)[:8] == b"\\x89PNG\\r\\n\\x1a\\n"
     True
     """
-    plt = pyplot()
-
     r = result
     n = len(r.time_s)
     if n == 0:
@@ -661,8 +656,8 @@ def leg_png(result: ReplayResult, lengths_m, *, instants: int = 6,
     lo, hi = both.min(axis=0) - pad, both.max(axis=0) + pad
     cols = min(3, len(ticks))
     rows = -(-len(ticks) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.4 * rows + 0.8),
-                             squeeze=False)
+    fig, axes = panels(rows, cols, figsize=(3.6 * cols, 3.4 * rows + 0.8), squeeze=False,
+                       reuse=LEG_PLOT)
     for ax in axes.ravel()[len(ticks):]:
         ax.set_visible(False)
     for ax, k, d, a in zip(axes.ravel(), ticks, desired, actual, strict=False):
@@ -681,7 +676,7 @@ def leg_png(result: ReplayResult, lengths_m, *, instants: int = 6,
     margins_in(fig, left=0.6, right=0.15, top=0.55, bottom=0.5 + 0.22 * lines, wspace=0.3,
                hspace=0.35)
     fig.suptitle(_title(name, "leg, thigh-shank-foot (hip at the origin)", r.stop))
-    return png_bytes(fig, dpi=90)
+    return png_bytes(fig, dpi=90, close=False)
 
 
 def _torque(ax, t, r, j):

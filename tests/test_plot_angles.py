@@ -28,3 +28,15 @@ def test_the_title_names_the_file_not_a_cut_path(monkeypatch):
     assert len(titles) == 1 and titles[0].startswith("06_heel_slide.txt: ")
     assert "a_rather_long_folder_name" not in titles[0]
     assert "Butterworth" in titles[0]
+
+
+def test_a_plot_on_the_reused_figure_equals_one_on_a_new_figure(monkeypatch):
+    c = synth_calibration(seed=3)
+    cal = calibrate_recording(c.recording, parse_protocol(c.protocol_toml, source="p"))
+    heel = synth_exercise("heel_slide", seed=3, repetitions=1).recording
+    press = synth_exercise("unilateral_leg_press", seed=3, repetitions=2).recording
+    monkeypatch.setattr(plotting, "_REUSED", {})  # the first plot on a new figure
+    first = plot_angles.conditioning_png(heel, cal, angles_frame(heel, cal))
+    other = plot_angles.conditioning_png(press, cal, angles_frame(press, cal))
+    assert other != first
+    assert plot_angles.conditioning_png(heel, cal, angles_frame(heel, cal)) == first

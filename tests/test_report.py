@@ -308,3 +308,38 @@ def test_detail_plots_drawn_on_one_figure_equal_each_drawn_alone():
         "angles"]
     with pytest.raises(ValueError, match="unknown plot"):
         plot_pngs(r, plots=["speed"])
+
+
+def test_plots_on_reused_figures_equal_plots_on_new_ones(monkeypatch):
+    """overlay, leg, thumbnail and detail plots are drawn on figures made once per process
+    (plotting.panels): what was drawn before on them (another replay, a stop, violations, the
+    range of motion, fewer instants) leaves nothing in the next picture."""
+    from dataclasses import replace
+
+    from gonioflow import plotting
+    from gonioflow.replay import SafetyStop
+    from gonioflow.replay.report import overlay_png, plot_pngs, thumbnail_png
+
+    m, r = _result()
+    other = replace(r, stop=SafetyStop("tracking", 40, 0.8, "knee", 12.0, 10.0, "deg"))
+    rom = {"hip": (-22.0, 122.0), "knee": (-1.0, 134.0), "ankle": (-54.0, 12.0)}
+    violation = [{"kind": "rom", "joint": "knee", "start_s": 0.5, "end_s": 1.0}]
+    fresh_overlay = plotting.png_bytes(overlay_figure(r, backrest_deg=180.0, name="a_ref.csv"),
+                                       dpi=90)
+    monkeypatch.setattr(plotting, "_REUSED", {})  # the first of each below on a new figure
+    first = {"leg": leg_png(r, m.lengths_m), "thumbnail": thumbnail_png(r, backrest_deg=180.0),
+             "angles": plot_pngs(r, plots=["angles"])["angles"],
+             "overlay": overlay_png(r, backrest_deg=180.0, name="a_ref.csv")}
+    assert first["overlay"] == fresh_overlay  # reused (not pyplot's) = pyplot's new figure
+    # other pictures on the same figures
+    overlay_png(other, backrest_deg=None, rom_deg=rom, violations=violation, name="b_ref.csv")
+    leg_png(other, m.lengths_m, instants=4, name="b_ref.csv")  # 2 x 2 panels: another figure
+    leg_png(other, m.lengths_m, instants=5, name="b_ref.csv")  # 2 x 3, one panel hidden
+    thumbnail_png(other, backrest_deg=None, joint="ankle")
+    plot_pngs(other, plots=["torque"])
+    again = {"leg": leg_png(r, m.lengths_m), "thumbnail": thumbnail_png(r, backrest_deg=180.0),
+             "angles": plot_pngs(r, plots=["angles"])["angles"],
+             "overlay": overlay_png(r, backrest_deg=180.0, name="a_ref.csv")}
+    for key, png in first.items():
+        assert again[key] == png, key
+    assert overlay_png(other, backrest_deg=180.0, name="a_ref.csv") != first["overlay"]

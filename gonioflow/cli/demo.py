@@ -106,6 +106,11 @@ def _demo(output: Path, outs, replay_settings: ReplaySettings, workers: int = 1)
                f"{gains}" + (f"; {len(cal.warnings)} warning(s)" if cal.warnings else ""))
     tasks = [_ExerciseTask(output, path, cal, replay_settings, outs.share())
              for path in exercises]
+    if workers > 1:  # this process waits on the workers: meanwhile it imports what it needs last
+        import threading
+
+        threading.Thread(target=_import_table6_modules, name="gonioflow-demo-imports",
+                         daemon=True).start()
     for done in _run_exercises(tasks, workers):
         click.echo(done.stdout, nl=False)
         click.echo(done.stderr, nl=False, err=True)
@@ -129,6 +134,13 @@ def _demo(output: Path, outs, replay_settings: ReplaySettings, workers: int = 1)
                       "- table6.csv / table6.md: the replays in the layout of the paper's "
                       "Table 6, beside its figures\n"
                       "- index.html: every exercise's stages and a link to its replay report\n")
+
+
+def _import_table6_modules() -> None:
+    """Import the modules of the demo's last steps (Table 6 and the index: pandas among them)."""
+    import gonioflow.demo_index
+    import gonioflow.replay.table6
+    import gonioflow.synth  # noqa: F401
 
 
 @dataclass(frozen=True)

@@ -8,12 +8,18 @@ here keeps the test files themselves free of it.
 read its output. It runs once per session (:func:`demo_run`), and under pytest-xdist's
 ``--dist loadscope`` the two modules are one scope (:data:`SHARED_SCOPES`), so that one worker
 runs both against the one demo folder instead of each worker running the demo.
+
+A suite started as a background job of a shell without job control (``cmd &`` in a script, a
+CI runner) inherits SIGINT ignored, and so would every process it starts: the Ctrl-C tests
+could not interrupt anything. :func:`pytest_configure` gives this process Python's own
+handler back (its children then start with the default disposition, as from a terminal).
 """
 
 from __future__ import annotations
 
 import contextlib
 import io
+import signal
 from pathlib import Path
 
 import pytest
@@ -22,6 +28,12 @@ SLOW_MODULES = {
     "test_cli_sweep.py", "test_demo.py", "test_executors.py", "test_fuzz.py", "test_browser.py",
     "test_tune.py", "test_table6.py", "test_cli_run.py",
 }
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Ctrl-C raises KeyboardInterrupt here even when SIGINT was ignored at start-up."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from gonioflow.trajectories.jerk_limited import (
@@ -38,6 +38,8 @@ def _smooth_reference(seed: int, n: int, amplitude: float, freq_hz: float):
 
 
 @settings(max_examples=60, deadline=None)
+@example(seed=1362, n=195, amplitude=0.27623199568706214, freq_hz=1.25,
+         vmax=1.9554665103808857, amax=11.0, jmax=30.071139671847934)  # ruckig's solver corner
 @given(
     seed=st.integers(0, 10_000),
     n=st.integers(10, 400),

@@ -227,20 +227,8 @@ def _follow_joint(q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, *, dt_s: float
         try:
             result = otg.update(inp, out)
         except (RuckigError, ValueError):
-            # ruckig's solver can fail on a numerical corner case: keep the current state inside
-            # the limits (rounding), aim at the target position at rest for this one step
-            # (a state on the edge of |v| + a^2 / 2 jmax <= vmax trips it: step 1e-6 inside)
-            v = min(max(inp.current_velocity[0], -vmax), vmax)
-            room = max(vmax * (1 - 1e-6) - abs(v), 0.0)
-            a = min(max(inp.current_acceleration[0], -amax), amax)
-            a = float(np.sign(a)) * min(abs(a), (2.0 * jmax * room) ** 0.5)
-            inp.current_velocity, inp.current_acceleration = [v], [a]
-            inp.target_velocity, inp.target_acceleration = [0.0], [0.0]
-            try:
-                result = otg.update(inp, out)
-            except (RuckigError, ValueError) as exc:
-                raise LimitError(f"ruckig refused the target ({_first_line(exc)})",
-                                 time_s=(i + 1) * dt_s) from None
+            result = _corner_step(otg, inp, out, vmax=vmax, amax=amax, jmax=jmax,
+                                  time_s=(i + 1) * dt_s)
         if result not in ok:
             raise LimitError("ruckig failed", time_s=(i + 1) * dt_s)
         pos.append(out.new_position[0])
@@ -269,6 +257,46 @@ def _follow_joint(q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, *, dt_s: float
         raise LimitError("the reference did not settle at rest on its last sample")
     pos[-1], vel[-1], acc[-1] = float(q[-1]), 0.0, 0.0
     return np.array(pos), np.array(vel), np.array(acc)
+
+
+def _corner_step(otg, inp, out, *, vmax: float, amax: float, jmax: float, time_s: float):
+    """One update after ruckig's solver failed on a numerical corner case, or LimitError.
+
+    A state on the edge of ``|v| + a^2 / (2 jmax) <= vmax`` trips ruckig's solver. The state
+    is kept as it is (a changed acceleration would be a jump in the jerk) and aimed at the
+    target position at rest for this one step; if that fails, the same again with the velocity
+    limit at the state's edge for this step (at most 1e-9 above ``vmax``, within the
+    verification's tolerance); only then, as a last resort, is the state stepped 1e-6 inside
+    the limits (its acceleration changes by about 1e-6 of its value, and so the jerk of this
+    step: the verification may then refuse the reference).
+    """
+    from ruckig import RuckigError
+
+    inp.target_velocity, inp.target_acceleration = [0.0], [0.0]
+    try:
+        return otg.update(inp, out)
+    except (RuckigError, ValueError):
+        pass
+    v0, a0 = inp.current_velocity[0], inp.current_acceleration[0]
+    edge = abs(v0) + a0 * a0 / (2.0 * jmax)  # the velocity the state must reach anyway
+    if vmax * (1 - 1e-6) < edge <= vmax * (1 + 1e-9):
+        inp.max_velocity = [edge * (1 + 1e-12)]  # for this step: the state as it is
+        try:
+            return otg.update(inp, out)
+        except (RuckigError, ValueError):
+            pass
+        finally:
+            inp.max_velocity = [vmax]
+    v = min(max(inp.current_velocity[0], -vmax), vmax)
+    room = max(vmax * (1 - 1e-6) - abs(v), 0.0)
+    a = min(max(inp.current_acceleration[0], -amax), amax)
+    a = float(np.sign(a)) * min(abs(a), (2.0 * jmax * room) ** 0.5)
+    inp.current_velocity, inp.current_acceleration = [v], [a]
+    try:
+        return otg.update(inp, out)
+    except (RuckigError, ValueError) as exc:
+        raise LimitError(f"ruckig refused the target ({_first_line(exc)})",
+                         time_s=time_s) from None
 
 
 def jerk_limited_reference(

@@ -58,4 +58,4 @@ def conditioning_png(rec, cal, result) -> bytes:
     fig.suptitle(f"{display_name(rec.source)}: {filt['order']}th-order Butterworth, "
                  f"{filt['cutoff_hz']:g} Hz, zero-phase")
     margins_in(fig, left=0.9, right=0.15, top=0.45, bottom=0.55, hspace=0.12)
-    return png_bytes(fig, dpi=100, close=False)
+    return png_bytes(fig, dpi=100)

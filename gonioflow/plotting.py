@@ -22,6 +22,7 @@ __all__ = ["axes_title", "display_name", "legend_below", "margins_in", "panels",
 
 #: The figures :func:`panels` hands out again, by their key (one of each shape per process).
 _REUSED: dict[tuple, tuple[Any, Any]] = {}
+_REUSED_IDS: set[int] = set()  # their id()s: png_bytes clears them instead of closing them
 
 
 def pyplot() -> Any:
@@ -41,7 +42,10 @@ def pyplot() -> Any:
 
 
 def png_bytes(fig: Any, *, dpi: int = 100, close: bool = True) -> bytes:
-    """The figure as PNG bytes; the figure is closed unless ``close`` is False.
+    """The figure as PNG bytes; then, unless ``close`` is False, the figure is closed.
+
+    A figure of :func:`panels` made for reuse is not closed but cleared (its data freed, its
+    panels kept for the next plot).
 
     Examples
     --------
@@ -52,7 +56,10 @@ def png_bytes(fig: Any, *, dpi: int = 100, close: bool = True) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     if close:
-        pyplot().close(fig)
+        if id(fig) in _REUSED_IDS:
+            _clear(fig)
+        else:
+            pyplot().close(fig)
     return buf.getvalue()
 
 
@@ -63,23 +70,28 @@ def panels(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float],
     Without ``reuse``: ``pyplot().subplots(nrows, ncols, figsize=figsize, **kwargs)``, a new
     figure the caller closes. With ``reuse`` (a name, such as ``"overlay"``): this process's
     figure of that name and shape, made the first time and handed back every later time
-    cleared of everything drawn on it (lines, patches, collections, texts, legends; limits
-    autoscaled again, the colour cycle restarted, every panel visible). Drawing the same plot
-    on it gives the same picture as on a new figure (the tests compare the PNG bytes) at about
-    half the cost: its panels and their ticks are made once. Such a figure is not pyplot's:
-    never close it, draw the next plot on it (:func:`png_bytes` with ``close=False``); the
-    last plot's data stays referenced until then. Not for threads drawing at once.
+    cleared of everything drawn on it (the lines, patches, collections, texts, images, tables,
+    containers and legends of its panels and of the figure; limits autoscaled again, the
+    colour cycle restarted, every panel visible). Titles, axis labels, tick settings, aspect
+    and margins stay as the last plot set them: a plot drawn on it sets every one it uses
+    (as gonioflow's do). Drawn so, it gives the same picture as on a new figure (the tests
+    compare the PNG bytes) at about half the cost: its panels and their ticks are made once.
+    :func:`png_bytes` clears it after saving (its data is not kept); it is not pyplot's and is
+    never closed. Not for panels added later (colour bars, insets), nor for threads drawing
+    at once.
 
     Examples
     --------
     >>> fig, ax = panels(figsize=(4.0, 3.0), reuse="example")
     >>> _ = ax.plot([0, 1], [0, 2])
-    >>> first = png_bytes(fig, dpi=50, close=False)
+    >>> first = png_bytes(fig, dpi=50)
+    >>> len(ax.lines)                    # cleared once saved
+    0
     >>> again, ax2 = panels(figsize=(4.0, 3.0), reuse="example")
-    >>> again is fig, ax2 is ax, len(ax2.lines)
-    (True, True, 0)
+    >>> again is fig, ax2 is ax
+    (True, True)
     >>> _ = ax2.plot([0, 1], [0, 2])
-    >>> png_bytes(again, dpi=50, close=False) == first
+    >>> png_bytes(again, dpi=50) == first
     True
     """
     if reuse is None:
@@ -92,28 +104,37 @@ def panels(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float],
         pyplot()  # the Agg backend
         fig = Figure(figsize=figsize)
         made = _REUSED[key] = (fig, fig.subplots(nrows, ncols, **kwargs))
+        _REUSED_IDS.add(id(fig))
         return made
-    fig, axes = made
-    for legend in list(fig.legends):
-        legend.remove()
+    _clear(made[0])
+    return made
+
+
+def _clear(fig: Any) -> None:
+    """Remove what was drawn on a reused figure; its panels as new (see :func:`panels`)."""
+    for artist in [*fig.legends, *fig.texts, *fig.lines, *fig.patches, *fig.images]:
+        artist.remove()
     for ax in fig.axes:
-        for artist in [*ax.lines, *ax.patches, *ax.collections, *ax.texts, *ax.images]:
+        for artist in [*ax.lines, *ax.patches, *ax.collections, *ax.texts, *ax.images,
+                       *ax.tables, *ax.artists]:
             artist.remove()
+        ax.containers.clear()
         if ax.get_legend() is not None:
             ax.get_legend().remove()
         ax.relim()
         ax.set_autoscale_on(True)
         ax.set_prop_cycle(None)  # the next line takes the first colour again
         ax.set_visible(True)
-    return made
 
 
 def axes_title(ax: Any, text: str, **kwargs: Any) -> Any:
     """Put ``text`` above a panel at the panel's top edge (``set_title`` with ``y=1.0``).
 
     matplotlib otherwise measures every tick label of the panel at each drawing to lift the
-    title over ticks drawn on top; gonioflow's panels have their ticks below and left, so the
-    title lands where matplotlib would put it, and drawing a report is a fifth faster.
+    title over ticks drawn on top (or over an axis offset text such as "1e-5" it would
+    overlap); gonioflow's panels have their ticks below and left, so the title lands where
+    matplotlib would put it, and drawing a report is a fifth faster. A long title over data
+    that needs an offset text may touch it.
     ``kwargs`` are :meth:`matplotlib.axes.Axes.set_title`'s (``fontsize``, ``loc``, ...).
 
     Examples

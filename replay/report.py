@@ -408,7 +408,7 @@ def overlay_png(result: ReplayResult, *, backrest_deg: float | None,
     return png_bytes(overlay_figure(result, backrest_deg=backrest_deg, rom_deg=rom_deg,
                                     demonstration=demonstration, name=name,
                                     violations=violations, reuse=OVERLAY_PLOT),
-                     dpi=90, close=False)
+                     dpi=90)
 
 
 def overlay_figure(result: ReplayResult, *, backrest_deg: float | None,
@@ -525,7 +525,7 @@ def thumbnail_png(result: ReplayResult, *, backrest_deg: float | None,
     ax.tick_params(labelsize=10)
     ax.grid(alpha=0.3)
     margins_in(fig, left=0.5, right=0.12, top=0.32, bottom=0.5)
-    return png_bytes(fig, dpi=80, close=False)
+    return png_bytes(fig, dpi=80)
 
 
 def plot_pngs(result: ReplayResult, *, lengths_m=None, name: str | None = None,
@@ -579,7 +579,7 @@ def plot_pngs(result: ReplayResult, *, lengths_m=None, name: str | None = None,
         rows = legend_below(fig, axes)
         margins_in(fig, left=0.85, right=0.15, top=0.4, bottom=0.5 + 0.22 * rows, hspace=0.1)
         fig.suptitle(_title(name, what, r.stop))
-        out[key] = png_bytes(fig, dpi=80, close=False)
+        out[key] = png_bytes(fig, dpi=80)
     if lengths_m is not None:
         out[LEG_PLOT] = leg_png(result, lengths_m, name=name)
     return out
@@ -676,7 +676,7 @@ def leg_png(result: ReplayResult, lengths_m, *, instants: int = 6,
     margins_in(fig, left=0.6, right=0.15, top=0.55, bottom=0.5 + 0.22 * lines, wspace=0.3,
                hspace=0.35)
     fig.suptitle(_title(name, "leg, thigh-shank-foot (hip at the origin)", r.stop))
-    return png_bytes(fig, dpi=90, close=False)
+    return png_bytes(fig, dpi=90)
 
 
 def _torque(ax, t, r, j):

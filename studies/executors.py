@@ -103,16 +103,21 @@ def _init_pool_worker(parent_pid: int) -> None:
 
     A worker that has drawn plots and run the compiled kernel spends most of a second in the
     interpreter's teardown (freeing every module's objects) once the pool is shut down, and the
-    pool's shutdown waits for it. Every task's files are closed and its result sent by then,
-    so the last exit handler (this one, registered first) flushes the standard streams and
-    ends the process with ``os._exit(0)`` (the pool never reads a worker's exit code).
+    pool's shutdown waits for it. Every task's result is sent by then, so the last exit
+    handler (this one, registered first) flushes the standard streams and the logging
+    handlers and ends the process with ``os._exit(0)`` (the pool never reads a worker's exit
+    code). A task must close the files it writes (gonioflow's do, through
+    :mod:`gonioflow.atomic`): one left open loses what is still buffered.
     """
     import atexit
+    import logging
     import sys
 
     _init_local_worker(parent_pid)
 
     def exit_now() -> None:
+        with contextlib.suppress(Exception):
+            logging.shutdown()
         for stream in (sys.stdout, sys.stderr):
             with contextlib.suppress(Exception):
                 stream.flush()

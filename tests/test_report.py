@@ -343,3 +343,6 @@ def test_plots_on_reused_figures_equal_plots_on_new_ones(monkeypatch):
     for key, png in first.items():
         assert again[key] == png, key
     assert overlay_png(other, backrest_deg=180.0, name="a_ref.csv") != first["overlay"]
+    # once saved, a reused figure keeps none of the replay's data
+    assert all(not ax.lines and not ax.collections and not ax.patches
+               for fig, _ in plotting._REUSED.values() for ax in fig.axes)

@@ -12,6 +12,7 @@ has all six rows.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -137,10 +138,14 @@ def _demo(output: Path, outs, replay_settings: ReplaySettings, workers: int = 1)
 
 
 def _import_table6_modules() -> None:
-    """Import the modules of the demo's last steps (Table 6 and the index: pandas among them)."""
-    import gonioflow.demo_index
-    import gonioflow.replay.table6
-    import gonioflow.synth  # noqa: F401
+    """Import the modules of the demo's last steps (Table 6 and the index: pandas among them).
+
+    A failure is left to the main thread, which imports them again when it needs them.
+    """
+    with contextlib.suppress(Exception):
+        import gonioflow.demo_index
+        import gonioflow.replay.table6
+        import gonioflow.synth  # noqa: F401
 
 
 @dataclass(frozen=True)

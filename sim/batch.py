@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from gonioflow.sim import kernel
-from gonioflow.sim.controller import ComputedTorqueController, _demand, _saturate
+from gonioflow.sim.controller import ComputedTorqueController, _law
 from gonioflow.sim.errors import SimInputError
 from gonioflow.sim.integrate import DEFAULT_TS_S, check_period, resolve_substeps
 from gonioflow.sim.model import NukawaModel
@@ -260,12 +260,11 @@ class ControllerBatch:
         if idx.size <= SCALAR_MAX_CASES:  # one by one on floats: the same law, faster
             for i in idx.tolist():
                 plan = self._plans[i]
-                want = _demand(plan, *(float(a[i]) for a in state), *ref)
-                out = _saturate(plan[6], *want)
+                out = _law(plan, *(float(a[i]) for a in state), *ref)
                 for j in range(3):
                     tau[j][i] = out[j]
-                    demand[j][i] = want[j]
-                sat[i] = out[3:]
+                    demand[j][i] = out[6 + j]
+                sat[i] = out[3:6]
         else:
             t_sub, sat[idx], d_sub = self._law(
                 tuple(c[idx] for c in self.k),

@@ -43,6 +43,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -280,32 +281,21 @@ def timing_stats(times_s) -> dict:
             "max_s": float(arr.max())}
 
 
-def _demand(plan, q1, q2, q3, d1, d2, d3, r1, r2, r3, v1, v2, v3, a1, a2, a3):
-    """The control law on floats before saturation: torques ``(t1, t2, t3)``."""
+def _law(plan, q1, q2, q3, d1, d2, d3, r1, r2, r3, v1, v2, v3, a1, a2, a3) -> tuple:
+    """:func:`gonioflow.sim.kernel.control` for a plan: torques, flags, torques before clipping.
+
+    ``(t1, t2, t3, s1, s2, s3, w1, w2, w3)``, the kernel's arithmetic (the one source of the
+    law, compiled by :mod:`gonioflow.sim.jit`), here on Python floats.
+    """
+    return kernel.control(*_kernel_plan(plan), q1, q2, q3, d1, d2, d3, r1, r2, r3, v1, v2, v3,
+                          a1, a2, a3)
+
+
+@functools.lru_cache(maxsize=256)
+def _kernel_plan(plan: ControllerPlan) -> tuple:
+    """``(p, m_code, use_v, use_g)``: the plan as :func:`gonioflow.sim.kernel.control` takes it."""
     k, m_term, use_v, use_g, kp, kd, lim, kf = plan
-    if m_term == "u":
-        u1 = a1 + kp[0] * (r1 - q1) + kd[0] * (v1 - d1)
-        u2 = a2 + kp[1] * (r2 - q2) + kd[1] * (v2 - d2)
-        u3 = a3 + kp[2] * (r3 - q3) + kd[2] * (v3 - d3)
-    else:
-        u1, u2, u3 = a1, a2, a3
-    t1, t2, t3 = kernel.ctc(k, q1, q2, q3, d1, d2, d3, u1, u2, u3, m_term is not None,
-                             use_v, use_g)
-    return t1 + kf[0] * d1, t2 + kf[1] * d2, t3 + kf[2] * d3
-
-
-def _saturate(lim, t1, t2, t3):
-    """Torques clipped to the motor limits and the flags of the clipped ones."""
-    s1 = not -lim[0] <= t1 <= lim[0]
-    s2 = not -lim[1] <= t2 <= lim[1]
-    s3 = not -lim[2] <= t3 <= lim[2]
-    if s1:
-        t1 = math.copysign(lim[0], t1)
-    if s2:
-        t2 = math.copysign(lim[1], t2)
-    if s3:
-        t3 = math.copysign(lim[2], t3)
-    return t1, t2, t3, s1, s2, s3
+    return (*k, *kp, *kd, *lim, *kf), kernel.M_CODES[m_term], use_v, use_g
 
 
 def control_law(plan: ControllerPlan, q1: float, q2: float, q3: float, d1: float, d2: float,
@@ -328,8 +318,7 @@ def control_law(plan: ControllerPlan, q1: float, q2: float, q3: float, d1: float
     >>> [round(v, 3) + 0.0 for v in out[:3]], out[3:]
     ([371.724, 117.1, 0.0], (False, False, False))
     """
-    return _saturate(plan[6], *_demand(plan, q1, q2, q3, d1, d2, d3, r1, r2, r3, v1, v2, v3,
-                                       a1, a2, a3))
+    return _law(plan, q1, q2, q3, d1, d2, d3, r1, r2, r3, v1, v2, v3, a1, a2, a3)[:6]
 
 
 def hold_reference(q, *, duration_s: float, ts_s: float = DEFAULT_TS_S) -> np.ndarray:

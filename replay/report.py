@@ -520,7 +520,7 @@ def thumbnail_png(result: ReplayResult, *, backrest_deg: float | None,
     ax.plot(r.time_s, desired[:, k], "--", color="tab:blue", lw=1.5)
     ax.plot(r.time_s, actual[:, k], color="tab:red", lw=1.2)
     axes_title(ax, (CLINICAL_NAMES[JOINTS[k]] if clinical else f"q{k + 1} {JOINTS[k]}")
-                 + " (deg)", fontsize=12)
+                   + " (deg)", fontsize=12)
     ax.set_xlabel("time (s)", fontsize=11)
     ax.tick_params(labelsize=10)
     ax.grid(alpha=0.3)

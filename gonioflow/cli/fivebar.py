@@ -630,7 +630,7 @@ def fivebar_png(traj, geometry, rho1: np.ndarray, *, title: str, instants: int =
     # beside the axes, never over the linkage
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, fontsize=8)
     axes_title(ax, f"{title}: five-bar linkage (thin) and leg (wide)\n" + margins_text(traj),
-                 fontsize=9)
+                   fontsize=9)
     fig.tight_layout()
     return png_bytes(fig)
 
@@ -658,6 +658,6 @@ def dynamics_png(time_s: np.ndarray, q: np.ndarray, dq: np.ndarray, tau: np.ndar
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
     axes[2].set_xlabel("time (s)")
     axes_title(axes[0], f"{title}: five-bar joints and actuator torques"
-                      + (f"\n{note}" if note else ""), fontsize=9)
+                        + (f"\n{note}" if note else ""), fontsize=9)
     fig.tight_layout()
     return png_bytes(fig)

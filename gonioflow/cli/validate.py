@@ -133,7 +133,7 @@ def _trial_png(result) -> bytes:
                 label="reference (hold)")
         ax.set_ylabel(f"q{k + 1} {JOINT_NAMES[k]} (deg)")
         axes_title(ax, f"normalized ISE {_g(result.ise_deg2[k])} deg^2 "
-                     f"(paper {_g(t.paper_ise_deg2[k])})", fontsize=9, loc="right")
+                       f"(paper {_g(t.paper_ise_deg2[k])})", fontsize=9, loc="right")
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
     axes[-1].set_xlabel("time (s)")

@@ -329,7 +329,8 @@ class Demonstration:
 
     ``time_s`` are replay times (the reference's clock: its approach move first),
     ``angles_deg`` hip flexion, knee flexion and ankle dorsiflexion (clinical degrees, ``(n,
-    3)``), ``source`` the Angles CSV's name. Make one with :func:`align_demonstration`.
+    3)``; NaN for a joint the session did not record, held by the reference), ``source`` the
+    Angles CSV's name. Make one with :func:`align_demonstration`.
     """
 
     time_s: np.ndarray
@@ -446,7 +447,7 @@ def overlay_figure(result: ReplayResult, *, backrest_deg: float | None,
     for k, j in enumerate(JOINTS):
         ax = axes[0, k]
         series = [desired[:, k], actual[:, k]]
-        if demonstration is not None:
+        if demonstration is not None and np.isfinite(demonstration.angles_deg[:, k]).any():
             ax.plot(demonstration.time_s, demonstration.angles_deg[:, k], color="0.5", lw=4.5,
                     alpha=0.45, label=f"demonstration ({display_name(demonstration.source)})")
             series.append(demonstration.angles_deg[:, k])
@@ -514,7 +515,7 @@ def thumbnail_png(result: ReplayResult, *, backrest_deg: float | None,
     actual = clinical_deg(r.q, backrest_deg) if clinical else np.degrees(r.q)
     k = JOINTS.index(joint) if joint in JOINTS else int(np.argmax(np.ptp(desired, axis=0)))
     fig, ax = panels(figsize=(4.0, 2.5), reuse=THUMBNAIL_PLOT)
-    if demonstration is not None:
+    if demonstration is not None and np.isfinite(demonstration.angles_deg[:, k]).any():
         ax.plot(demonstration.time_s, demonstration.angles_deg[:, k], color="0.5", lw=4.5,
                 alpha=0.45)
     ax.plot(r.time_s, desired[:, k], "--", color="tab:blue", lw=1.5)
@@ -743,7 +744,8 @@ def replay_repetitions(result: ReplayResult, *, backrest_deg: float | None,
     if tt.size < 3:
         return {"source": source, "file": file, "clock": "replay", "rows": [],
                 "note": note + "; too few samples"}
-    reps = find_repetitions(tt, {n: angles[:, k] for k, n in enumerate(names)})
+    reps = find_repetitions(tt, {n: angles[:, k] for k, n in enumerate(names)
+                                 if np.isfinite(angles[:, k]).all()})  # (a held joint: NaN)
     errors = {n: desired[:, k] - actual[:, k] for k, n in enumerate(names)}
     reps = repetition_tracking(reps, t, errors)
     return {"source": source, "file": file, "clock": "replay", "rows": repetition_rows(reps),

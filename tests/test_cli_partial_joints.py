@@ -170,6 +170,31 @@ def test_knee_session_calibrate_angles_mot_reference(knee_session, tmp_path, cap
     assert code == 2 and "the knee was measured" in err
 
 
+def test_a_knee_sessions_replay_report_draws_its_demonstration(knee_session, tmp_path, capsys):
+    """The replay of a knee-only reference finds the knee-only Angles CSV it was built from:
+    the overlay draws it on the knee, the repetitions are found in it (not in the reference),
+    the held hip and ankle have none."""
+    s = knee_session
+    cal, angles, ref = tmp_path / "cal.json", tmp_path / "heel.csv", tmp_path / "ref.csv"
+    assert run(["calibrate", str(s / "calibration.txt"), "--protocol",
+                str(s / "calibration_protocol.toml"), "-o", str(cal)], capsys)[0] == 0
+    assert run(["angles", str(s / "06_heel_slide.txt"), "--calibration", str(cal), "-o",
+                str(angles)], capsys)[0] == 0
+    assert run(["reference", str(angles), "--posture", "reclined", "-o", str(ref)],
+               capsys)[0] == 0
+    code, _, err = run(["replay", str(ref), "-o", str(tmp_path / "rp"),
+                        "--friction-compensation"], capsys)
+    assert code in (0, 1), err
+    report = (tmp_path / "rp" / "report.html").read_text()
+    assert "the recorded demonstration (heel.csv" in report and "could not be used" not in report
+    reps = json.loads((tmp_path / "rp" / "scores.json").read_text())["repetitions"]
+    assert reps["source"] == "demonstration" and reps["file"] == "heel.csv" and reps["rows"]
+    truth = pd.read_csv(s / "06_heel_slide_truth.csv")["knee_flexion_deg"]
+    for row in reps["rows"]:
+        assert "hip_flexion_range_deg" not in row and "ankle_dorsiflexion_range_deg" not in row
+        assert 0 < row["knee_flexion_range_deg"] <= np.ptp(truth) + 1.5  # within the recording
+
+
 def test_a_protocol_joint_with_no_channel_is_refused(knee_session, tmp_path, capsys):
     text = (knee_session / "calibration_protocol.toml").read_text()
     bad = tmp_path / "p.toml"

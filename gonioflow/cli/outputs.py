@@ -234,8 +234,9 @@ def read_demonstration(reference_csv: Path):
 
     The sidecar's ``provenance.input`` names it; it is looked for beside the reference and
     used only when its SHA-256 is the sidecar's ``provenance.sha256`` (the file the reference
-    was built from, unchanged). Returns ``(Demonstration or None, why not or None, sidecar or
-    None)``; never refuses: the replay does not need it.
+    was built from, unchanged). A partial Angles CSV (a knee-only session) gives NaN angles
+    for the joints it lacks (the reference holds them). Returns ``(Demonstration or None, why
+    not or None, sidecar or None)``; never refuses: the replay does not need it.
     """
     import hashlib
 
@@ -264,10 +265,10 @@ def read_demonstration(reference_csv: Path):
     if hashlib.sha256(text.encode()).hexdigest() != prov.get("sha256"):
         return None, f"{name} is not the file the reference was built from (SHA-256 differs)", \
             side
-    try:
-        frame = parse_angles_csv(text, source=str(path))
-        demo = align_demonstration(frame["time_s"].to_numpy(), frame[ANGLE_NAMES].to_numpy(),
-                                   side, source=name)
+    try:  # a knee-only session's Angles CSV too: the joints it lacks (held) as NaN
+        frame = parse_angles_csv(text, source=str(path), partial=True)
+        angles = frame.reindex(columns=ANGLE_NAMES).to_numpy(dtype=float)
+        demo = align_demonstration(frame["time_s"].to_numpy(), angles, side, source=name)
     except (InputError, ValueError, KeyError) as exc:
         return None, f"{name} could not be used ({exc})", side
     return demo, None, side

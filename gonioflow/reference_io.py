@@ -373,7 +373,7 @@ def parse_sidecar(text: str, *, source: str) -> dict:
     ------
     InputError
         Not JSON, no ``dt_s``, no ``limits.position_rad`` with three finite ``[min, max]``
-        pairs (rad, min < max).
+        pairs (rad, min < max), a ``phases_s`` that is not each phase's ``[start_s, end_s]``.
 
     Examples
     --------
@@ -406,6 +406,8 @@ robot joint)
                              "reaches past a full turn: implausible")
     if "backrest_deg" in doc:
         check_backrest_deg(doc["backrest_deg"], source)
+    if "phases_s" in doc:
+        _check_phases(doc["phases_s"], source)
     try:
         doc["dt_s"] = float(doc["dt_s"])
     except (TypeError, ValueError):
@@ -414,6 +416,22 @@ robot joint)
         raise InputError(source, f"dt_s must be a period in seconds (0 to 1 s), got "
                          f"{doc['dt_s']:.4g}")
     return doc
+
+
+def _check_phases(phases: object, source: str) -> None:
+    """``phases_s``: each phase's ``[start_s, end_s]``, finite, start <= end, or InputError."""
+    if not isinstance(phases, dict):
+        raise InputError(source, f"phases_s must map each phase to [start_s, end_s], got "
+                         f"{_short(phases)}", "key phases_s")
+    for name, span in phases.items():
+        try:
+            start, end = (float(v) for v in span)
+        except (TypeError, ValueError):
+            raise InputError(source, f"phases_s.{name} must be [start_s, end_s], got "
+                             f"{_short(span)}", f"key phases_s.{name}") from None
+        if not (math.isfinite(start) and math.isfinite(end) and 0 <= start <= end):
+            raise InputError(source, f"phases_s.{name} must be finite times with 0 <= start "
+                             f"<= end, got {_short(span)}", f"key phases_s.{name}")
 
 
 def _short(value: object) -> str:

@@ -976,7 +976,8 @@ def report_files(result: ReplayResult, scores: dict, *, lengths_m=None,
     name = ref_info.get("file")
     backrest = ref_info.get("backrest_deg")
     backrest = float(backrest) if isinstance(backrest, int | float) else None
-    follow = ((sidecar or {}).get("phases_s") or {}).get("follow")
+    phases = (sidecar or {}).get("phases_s")
+    follow = phases.get("follow") if isinstance(phases, dict) else None
     verdict = verdict_of(scores)
     doc = scores | {"repetitions": replay_repetitions(result, backrest_deg=backrest,
                                                       demonstration=demonstration,

@@ -184,6 +184,25 @@ def test_a_sidecar_backrest_outside_0_180_is_refused(files, tmp_path, capsys, ba
     _refused(code, err, "backrest_deg must be a number in 0..180 deg")
 
 
+@pytest.mark.parametrize("phases, message", [
+    (True, "phases_s must map each phase to [start_s, end_s], got True"),
+    ([0, 1], "phases_s must map each phase to"),
+    ({"follow": True}, "phases_s.follow must be [start_s, end_s], got True"),
+    ({"follow": [1.0]}, "phases_s.follow must be [start_s, end_s]"),
+    ({"follow": ["a", 2]}, "phases_s.follow must be [start_s, end_s]"),
+    ({"follow": [3.0, 1.0]}, "phases_s.follow must be finite times with 0 <= start <= end"),
+    ({"approach": [-1.0, 1.0]}, "phases_s.approach must be finite times"),
+])
+def test_a_sidecar_with_malformed_phases_is_refused(files, tmp_path, capsys, phases, message):
+    """Found by the random fuzz harness: phases_s = true crashed the report (AttributeError)."""
+    def sidecar(side):
+        side["phases_s"] = phases
+
+    code, _, err = _replay(files, tmp_path, capsys, sidecar=sidecar)
+    _refused(code, err, message, "key phases_s")
+    assert not (tmp_path / "out").exists()
+
+
 def test_one_backrest_check_for_every_command(files, tmp_path, capsys):
     from gonioflow.trajectories.posture import backrest_problem
 

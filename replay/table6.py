@@ -267,7 +267,7 @@ def _status(item: ReplayedExercise) -> str:
 
 def _reference_s(scores: Mapping[str, Any]) -> float:
     """The length of the reference replayed, s (NaN when scores.json does not say)."""
-    ref = (scores.get("inputs") or {}).get("reference") or {}
+    ref = _object(_object(scores, "inputs"), "reference")
     if _is_number(ref.get("duration_s")):
         return float(ref["duration_s"])
     if _is_number(scores.get("reference_ticks")) and _is_number(scores.get("ts_s")):
@@ -289,9 +289,8 @@ def paper_experiment_problem(scores: Mapping[str, Any]) -> str | None:
     >>> paper_experiment_problem({}) is None
     True
     """
-    inputs = scores.get("inputs") if isinstance(scores.get("inputs"), Mapping) else {}
-    ctrl = inputs.get("controller") if isinstance(inputs.get("controller"), Mapping) else {}
-    plant = inputs.get("plant") if isinstance(inputs.get("plant"), Mapping) else {}
+    inputs = _object(scores, "inputs")
+    ctrl, plant = _object(inputs, "controller"), _object(inputs, "plant")
     out = []
     if ctrl.get("friction_compensation") is True:
         out.append("friction compensation")
@@ -324,9 +323,14 @@ def _ratio(ours: float, paper: float) -> float:
     return float(ours) / float(paper)
 
 
+def _object(doc: object, key: str) -> Mapping[str, Any]:
+    """``doc[key]`` when both are JSON objects, else an empty one (a malformed scores.json)."""
+    value = doc.get(key) if isinstance(doc, Mapping) else None
+    return value if isinstance(value, Mapping) else {}
+
+
 def _friction(scores: Mapping[str, Any] | None) -> bool | None:
-    controller = ((scores or {}).get("inputs") or {}).get("controller") or {}
-    value = controller.get("friction_compensation")
+    value = _object(_object(scores, "inputs"), "controller").get("friction_compensation")
     return value if isinstance(value, bool) else None
 
 

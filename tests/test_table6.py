@@ -441,6 +441,7 @@ def test_command_refusals(replays, tmp_path, capsys):
         (lambda d: d["inputs"]["reference"].update(backrest_deg=None),
          "inputs.reference.backrest_deg must be a number in 0..180 deg, not None"),
         (lambda d: d.pop("inputs"), "has no inputs.reference"),
+        (lambda d: d.update(inputs=True), "has no inputs.reference"),  # (was an internal error)
     ]
     for i, (edit, message) in enumerate(cases):
         folder = tmp_path / f"bad{i}"
@@ -469,6 +470,23 @@ def test_command_refusals(replays, tmp_path, capsys):
     _one_line_refusal(["table6"], capsys, "error: gonioflow table6: Missing argument")
     assert not (tmp_path / "out").exists()
     assert not (tmp_path / "t.txt").exists()
+
+
+def test_command_reads_inputs_of_the_wrong_type_as_unknown(replays, tmp_path, capsys):
+    """Found by probing the fuzz harness's finding further: inputs.controller = true was an
+    internal error (AttributeError). A controller or plant of the wrong type says nothing."""
+    done, _ = replays
+    good = json.loads((done / "scores.json").read_text())
+    for key, value in (("controller", True), ("plant", [1])):
+        folder = tmp_path / key / "06_heel_slide_replay"
+        folder.mkdir(parents=True)
+        doc = copy.deepcopy(good)
+        doc["inputs"][key] = value
+        (folder / "scores.json").write_text(json.dumps(doc))
+        out = tmp_path / key / "t.csv"
+        code, _, err = run(["table6", str(folder), "-o", str(out)], capsys)
+        assert code == 0, err
+        assert len(pd.read_csv(out)) == 1
 
 
 def test_command_help(capsys):

@@ -262,7 +262,8 @@ def read_replay_dir(folder: Path) -> ReplayedExercise:
     problem = scores_problem(scores)
     if problem is not None:
         raise InputError(str(path), *problem)
-    reference = (scores.get("inputs") or {}).get("reference")
+    inputs = scores.get("inputs")
+    reference = inputs.get("reference") if isinstance(inputs, dict) else None
     if not isinstance(reference, dict):
         raise InputError(str(path), "has no inputs.reference (what was replayed)",
                          "key inputs.reference")

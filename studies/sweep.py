@@ -171,8 +171,12 @@ class SweepAxes:
 
     def __post_init__(self) -> None:
         for name in ("heights_m", "masses_kg", "kp", "td_s", "model_mass_error"):
-            values = tuple(float(v) for v in getattr(self, name))
             low = -1.0 if name == "model_mass_error" else 0.0
+            try:
+                values = tuple(float(v) for v in getattr(self, name))
+            except (TypeError, ValueError):
+                raise SweepError(f"{name} must be one or more finite values > {low:g}, got "
+                                 f"{getattr(self, name)!r}"[:200]) from None
             if not values or not all(math.isfinite(v) and v > low for v in values):
                 raise SweepError(f"{name} must be one or more finite values > {low:g}, got "
                                  f"{values}")

@@ -70,3 +70,19 @@ def test_axes_given_with_resume_must_be_the_stored_ones(ref, tmp_path, capsys):
 def test_resume_alone_without_a_stored_sweep_is_refused(tmp_path, capsys):
     code, res = _sweep(["-o", tmp_path / "none", "--resume"], capsys)
     assert code == 2 and "no sweep to resume here" in res.err
+
+
+@pytest.mark.parametrize("field", ["heights_m", "kp"])
+def test_a_stored_axis_that_is_not_numbers_is_a_one_line_refusal(ref, tmp_path, capsys, field):
+    """Found by replacing each value of a sweep.json: "x" was an internal error (ValueError)."""
+    out = tmp_path / "s"
+    code, res = _sweep([ref, "-o", out, "--heights", "1.7", "--masses", "70", "--executor",
+                        "serial"], capsys)
+    assert code in (0, 1), res.err
+    doc = json.loads((out / "sweep.json").read_text())
+    doc["axes"][field] = "x"
+    (out / "sweep.json").write_text(json.dumps(doc))
+    code, res = _sweep(["-o", out, "--resume", "--executor", "serial"], capsys)
+    assert code == 2 and len(res.err.strip().splitlines()) == 1, res.err
+    assert "its axes are not a sweep's" in res.err and f"{field} must be" in res.err
+    assert "internal error" not in res.err

@@ -50,6 +50,9 @@ def test_axes_refuse_what_is_not_a_sweep():
         SweepAxes(model_mass_error=(20.0,))
     with pytest.raises(SweepError, match="model_mass_error"):
         SweepAxes(model_mass_error=(-1.0,))
+    for bad in (("x",), (None,), ([1.7],)):  # a ValueError or TypeError before (internal error)
+        with pytest.raises(SweepError, match="heights_m must be one or more finite values"):
+            SweepAxes(heights_m=bad)
 
 
 def test_cases_are_the_product_of_the_axes_in_a_fixed_order():

@@ -22,7 +22,6 @@ __all__ = ["axes_title", "display_name", "legend_below", "margins_in", "panels",
 
 #: The figures :func:`panels` hands out again, by their key (one of each shape per process).
 _REUSED: dict[tuple, tuple[Any, Any]] = {}
-_REUSED_IDS: set[int] = set()  # their id()s: png_bytes clears them instead of closing them
 
 
 def pyplot() -> Any:
@@ -56,7 +55,7 @@ def png_bytes(fig: Any, *, dpi: int = 100, close: bool = True) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     if close:
-        if id(fig) in _REUSED_IDS:
+        if any(made[0] is fig for made in _REUSED.values()):  # a few figures: cleared, kept
             _clear(fig)
         else:
             pyplot().close(fig)
@@ -104,7 +103,6 @@ def panels(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float],
         pyplot()  # the Agg backend
         fig = Figure(figsize=figsize)
         made = _REUSED[key] = (fig, fig.subplots(nrows, ncols, **kwargs))
-        _REUSED_IDS.add(id(fig))
         return made
     _clear(made[0])
     return made

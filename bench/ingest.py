@@ -111,13 +111,21 @@ def peak_rss_increase(path: Path, reader: str, n_cols: int) -> int:
     return int(out.stdout.strip())
 
 
-def whole_process(argv: list[str], repeat: int) -> float:
-    """Best wall time of a fresh process running ``argv``."""
-    best = float("inf")
+def whole_process(argvs: dict[str, list[str]], repeat: int) -> dict[str, float]:
+    """Best wall time of a fresh process running each ``argv``, the commands interleaved.
+
+    Each runs once untimed first, with ``PYTHONDONTWRITEBYTECODE`` unset, so that every module
+    is timed from its bytecode cache, as after ``pip install`` (which compiles it).
+    """
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    for argv in argvs.values():
+        subprocess.run(argv, check=True, capture_output=True, env=env)
+    best = dict.fromkeys(argvs, float("inf"))
     for _ in range(repeat):
-        start = time.perf_counter()
-        subprocess.run(argv, check=True, capture_output=True)
-        best = min(best, time.perf_counter() - start)
+        for name, argv in argvs.items():
+            start = time.perf_counter()
+            subprocess.run(argv, check=True, capture_output=True, env=env)
+            best[name] = min(best[name], time.perf_counter() - start)
     return best
 
 
@@ -176,11 +184,14 @@ def main() -> None:
             np.loadtxt(path, dtype=np.int64, comments="#", delimiter="\t", usecols=[c])
             for c in range(2, n_cols)]}, 1)["per channel"]
         exe = Path(sys.executable).with_name("gonioflow")
-        w_ours = whole_process([str(exe), "ingest", str(path)], args.repeat)
-        w_load = whole_process([sys.executable, "-c", "import sys, numpy; numpy.loadtxt("
-                                "sys.argv[1], dtype=numpy.int64, comments='#', delimiter='\\t',"
-                                f" usecols=range({n_cols}))", str(path)], args.repeat)
-        w_numpy = whole_process([sys.executable, "-c", "import numpy"], args.repeat)
+        w = whole_process({
+            "ours": [str(exe), "ingest", str(path)],
+            "loadtxt": [sys.executable, "-c", "import sys, numpy; numpy.loadtxt(sys.argv[1], "
+                        "dtype=numpy.int64, comments='#', delimiter='\\t', "
+                        f"usecols=range({n_cols}))", str(path)],
+            "numpy": [sys.executable, "-c", "import numpy"],
+        }, args.repeat)
+        w_ours, w_load, w_numpy = w["ours"], w["loadtxt"], w["numpy"]
 
         ragged = Path(tmp) / "ragged.txt"
         make_file(ragged, args.rows, ragged=True)

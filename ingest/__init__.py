@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import math
+import threading
 from pathlib import Path
 
 from gonioflow.errors import InputError
@@ -206,8 +207,16 @@ def read_recording(path: str | Path, *, allow_truncated: bool = False,
         data = path.read_bytes()
     except OSError as exc:
         raise InputError(source, f"cannot be read ({exc.strerror})") from None
-    rec = parse_recording(data, source=source, allow_truncated=allow_truncated, rate_hz=rate_hz)
-    rec.sha256 = hashlib.sha256(data).hexdigest()
+    # hashlib releases the GIL on large buffers: the hash is taken while the bytes are parsed
+    digest = hashlib.sha256()
+    hasher = threading.Thread(target=digest.update, args=(data,), daemon=True)
+    hasher.start()
+    try:
+        rec = parse_recording(data, source=source, allow_truncated=allow_truncated,
+                              rate_hz=rate_hz)
+    finally:
+        hasher.join()
+    rec.sha256 = digest.hexdigest()
     log.info("%s: %s, %d device(s), %d event(s)", source, rec.format, len(rec.devices),
              len(rec.events))
     sidecar = path.with_name(f"{path.stem}_EventsAnnotation.txt")

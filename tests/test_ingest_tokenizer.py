@@ -324,6 +324,27 @@ def test_a_truncated_last_row_of_a_large_file_is_refused_at_its_line(big, tmp_pa
         f"--allow-truncated keeps the complete rows, line {line}"]
 
 
+def test_a_large_files_hash_is_its_bytes_hash_and_a_refusal_leaves_no_thread(big, tmp_path):
+    """read_recording hashes the bytes while they are parsed (in a thread): the digest is
+    hashlib's of the whole file, and a refused file's hashing thread is joined, not left behind.
+    """
+    import hashlib
+    import threading
+
+    from gonioflow.ingest import read_recording
+
+    data, starts = big
+    path = tmp_path / "big.txt"
+    path.write_bytes(data)
+    assert read_recording(path).sha256 == hashlib.sha256(data).hexdigest()
+    at = data.index(b"\t", starts[-2]) + 1
+    path.write_bytes(data[:at] + b"x" + data[at:])
+    before = threading.active_count()
+    with pytest.raises(InputError, match="non-integer value"):
+        read_recording(path)
+    assert threading.active_count() == before
+
+
 def test_the_large_file_itself_is_read_here(big):
     data, _ = big
     start, stop = _body(data)

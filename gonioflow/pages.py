@@ -36,6 +36,7 @@ table{border-collapse:collapse;margin:.5em 0;font-size:90%}
 caption{text-align:left;font-size:90%;color:#555;caption-side:top;padding:.2em 0}
 th,td{border:1px solid #bbb;padding:2px 6px;text-align:right;vertical-align:top}
 th:first-child,td:first-child{text-align:left}
+thead tr+tr th:first-child{text-align:right}th[colspan]{text-align:center}
 th{background:#f3f3f3}
 td.text,th.text{text-align:left}
 img{max-width:100%;height:auto}
@@ -148,7 +149,8 @@ def cell(value: object) -> str:
 
 def table(header: Sequence[object], rows: Iterable[Sequence[object]], *,
           caption: str | None = None, css: str | None = None,
-          row_css: Sequence[str | None] | None = None, labels: bool = False) -> str:
+          row_css: Sequence[str | None] | None = None, labels: bool = False,
+          groups: Sequence[tuple[object, int]] | None = None) -> str:
     """An HTML table (in a horizontally scrollable box); every cell formatted and escaped.
 
     Parameters
@@ -164,7 +166,12 @@ def table(header: Sequence[object], rows: Iterable[Sequence[object]], *,
     row_css : sequence of str or None, optional
         A class per row.
     labels : bool
-        Give every cell its column's heading as ``data-label`` (what a card shows).
+        Give every cell its column's heading as ``data-label`` (what a card shows); under a
+        group, the group's heading and the column's.
+    groups : sequence of (heading, span), optional
+        A first heading row over the columns: each group spans ``span`` columns, in order,
+        the spans adding up to the columns; a group whose heading is empty leaves its
+        columns' headings on both rows.
 
     Examples
     --------
@@ -172,9 +179,18 @@ def table(header: Sequence[object], rows: Iterable[Sequence[object]], *,
     '<div class="scroll"><table><thead><tr><th>a</th></tr></thead><tbody><tr><td>1</td></tr><tr><td>-</td></tr></tbody></table></div>'
     >>> "<caption>c</caption>" in table(["a"], [[1]], caption="c", css="cards")
     True
+    >>> grouped = table(["n", "min", "max"], [[1, 2, 3]], groups=[("", 1), ("Knee", 2)],
+    ...                 labels=True)
+    >>> grouped[grouped.index("<thead>"):grouped.index("</thead>") + 8]
+    '<thead><tr><th rowspan="2">n</th><th colspan="2">Knee</th></tr><tr><th>min</th><th>max</th></tr></thead>'
+    >>> '<td data-label="Knee max">3</td>' in grouped
+    True
     """  # noqa: E501
-    head = "".join(f"<th>{cell(h)}</th>" for h in header)
     names = [escape(h) if not isinstance(h, Markup) else "" for h in header]
+    if groups is None:
+        head = "<tr>" + "".join(f"<th>{cell(h)}</th>" for h in header) + "</tr>"
+    else:
+        head = _grouped_head(header, groups, names)
     body = []
     for i, row in enumerate(rows):
         rc = row_css[i] if row_css is not None and i < len(row_css) else None
@@ -184,8 +200,28 @@ def table(header: Sequence[object], rows: Iterable[Sequence[object]], *,
         body.append((f'<tr class="{escape(rc)}">' if rc else "<tr>") + tds + "</tr>")
     cap = f"<caption>{escape(caption)}</caption>" if caption else ""
     cls = f' class="{escape(css)}"' if css else ""
-    return (f'<div class="scroll"><table{cls}>{cap}<thead><tr>{head}</tr></thead><tbody>'
+    return (f'<div class="scroll"><table{cls}>{cap}<thead>{head}</thead><tbody>'
             f"{''.join(body)}</tbody></table></div>")
+
+
+def _grouped_head(header: Sequence[object], groups: Sequence[tuple[object, int]],
+                  names: list[str]) -> str:
+    """The two heading rows of :func:`table` with ``groups``; prefixes ``names`` in place."""
+    spans = [span for _, span in groups]
+    if any(not isinstance(n, int) or n < 1 for n in spans) or sum(spans) != len(header):
+        raise ValueError(f"groups span {sum(spans)} columns, the table has {len(header)}")
+    top, below, k = [], [], 0
+    for heading, span in groups:
+        if heading == "":
+            top += [f'<th rowspan="2">{cell(h)}</th>' for h in header[k : k + span]]
+        else:
+            top.append(f'<th colspan="{span}">{cell(heading)}</th>')
+            below += [f"<th>{cell(h)}</th>" for h in header[k : k + span]]
+            if not isinstance(heading, Markup):
+                for j in range(k, k + span):
+                    names[j] = f"{escape(heading)} {names[j]}" if names[j] else ""
+        k += span
+    return f"<tr>{''.join(top)}</tr><tr>{''.join(below)}</tr>"
 
 
 def link(href: str, text: object) -> str:

@@ -767,18 +767,20 @@ def repetition_table(reps: dict) -> str:
         return f"<p>No repetitions found ({reps.get('note', '')}).</p>"
     header = ["Repetition", "Start (s)", "End (s)", "Duration (s)"]
     keys = ["repetition", "start_s", "end_s", "duration_s"]
+    groups: list[tuple[str, int]] = [("", len(header))]
     for j in JOINTS:
-        n, short = REPETITION_JOINTS[j], CLINICAL_NAMES[j].capitalize()
+        n = REPETITION_JOINTS[j]
         for suffix, what in (("range_deg", "range (deg)"),
                              ("peak_velocity_dps", "peak speed (deg/s)"),
-                             ("rms_error_deg", "tracking RMS error (deg)"),
-                             ("max_abs_error_deg", "tracking max error (deg)")):
-            header.append(f"{short} {what}")
+                             ("rms_error_deg", "RMS error (deg)"),
+                             ("max_abs_error_deg", "max error (deg)")):
+            header.append(what)
             keys.append(f"{n}_{suffix}")
+        groups.append((CLINICAL_NAMES[j].capitalize(), 4))
     body = [[row.get(k) for k in keys] for row in rows]
     return table(header, body, caption=f"Repetitions {reps.get('note', '')}; times on the "
-                 "replay's clock (after the approach move), tracking errors desired minus "
-                 "simulated.", css="cards", labels=True)
+                 "replay's clock (after the approach move); errors: the tracking error, desired "
+                 "minus simulated.", css="cards", labels=True, groups=groups)
 
 
 # ---------------------------------------------------------------- the page

@@ -155,6 +155,12 @@ def test_replay_report_in_a_browser(browser, demo, tmp_path):
         "return [r(document.getElementById('verdict')).bottom,"
         " r(document.querySelector('img[alt=overlay]')).bottom, window.innerHeight]")
     assert verdict < overlay <= height, "the overlay figure is not all visible at 1280x800"
+    wide = browser.execute_script(
+        "document.querySelectorAll('details').forEach(d => { d.open = true; });"
+        "return Array.from(document.querySelectorAll('.scroll'))"
+        ".filter(b => b.scrollWidth > b.clientWidth)"
+        ".map(b => (b.querySelector('caption') || b).textContent.slice(0, 50))")
+    assert wide == [], f"tables that scroll sideways at 1280 px, folded ones opened: {wide}"
     shot = Path(os.environ.get("GONIOFLOW_SCREENSHOTS", tmp_path)) / "replay_report_1280.png"
     shot.parent.mkdir(parents=True, exist_ok=True)
     assert browser.save_screenshot(str(shot))

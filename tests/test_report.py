@@ -166,6 +166,33 @@ def test_report_reads_top_to_bottom(replayed):
     assert "recorded demonstration (06_heel_slide_angles.csv, put on the replay" in page
 
 
+def test_repetition_cells_are_labelled_with_their_joint_and_quantity(replayed):
+    """Each repetition value sits under its joint's group heading, and its card label (a
+    phone's view) names the joint and the quantity with its unit."""
+    from gonioflow.pages import fmt
+
+    out = replayed / "replay"
+    page = (out / "report.html").read_text()
+    rows = json.loads((out / "scores.json").read_text())["repetitions"]["rows"]
+    table = page[page.index("<h2>Repetitions</h2>"):page.index("<h2>The leg</h2>")]
+    assert table.count("<th colspan=\"4\">") == 3
+    for key, label in (("knee_flexion_rms_error_deg", "Knee flexion RMS error (deg)"),
+                       ("hip_flexion_range_deg", "Hip flexion range (deg)"),
+                       ("ankle_dorsiflexion_peak_velocity_dps",
+                        "Ankle dorsiflexion peak speed (deg/s)"),
+                       ("duration_s", "Duration (s)")):
+        cells = re.findall(rf'<td data-label="{re.escape(label)}">([^<]*)</td>', table)
+        assert cells == [fmt(row[key]) for row in rows], key
+
+
+def test_a_table_refuses_groups_that_do_not_cover_its_columns():
+    from gonioflow.pages import table
+
+    for groups in ([("a", 2)], [("a", 1), ("b", 2), ("c", 1)], [("a", 0), ("b", 3)]):
+        with pytest.raises(ValueError, match="the table has 3"):
+            table(["x", "y", "z"], [[1, 2, 3]], groups=groups)
+
+
 def test_without_the_demonstration_the_caption_says_so(replayed, tmp_path, capsys):
     for name in (f"{STEM}_ref.csv", f"{STEM}_ref.json"):
         shutil.copy(replayed / name, tmp_path / name)

@@ -27,7 +27,6 @@ import io
 import json
 import os
 import re
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -367,6 +366,8 @@ def _parse_rows_general(
 
     row = 0
     clean = True
+    from concurrent.futures import ThreadPoolExecutor  # this path only: not on every ingest
+
     with ThreadPoolExecutor(min(os.cpu_count() or 1, 4, len(spans))) as pool:
         for frame, count in zip(pool.map(parse, spans), counts, strict=True):
             if frame is None or len(frame) != count:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import base64
 import html as _html
-from collections.abc import Iterable, Sequence
+from collections.abc import Collection, Iterable, Sequence
 
 __all__ = ["STYLESHEET", "Markup", "banner", "cell", "details", "escape", "figure", "flatten",
            "fmt", "heading", "label", "link", "page", "raw", "table"]
@@ -150,7 +150,8 @@ def cell(value: object) -> str:
 def table(header: Sequence[object], rows: Iterable[Sequence[object]], *,
           caption: str | None = None, css: str | None = None,
           row_css: Sequence[str | None] | None = None, labels: bool = False,
-          groups: Sequence[tuple[object, int]] | None = None) -> str:
+          groups: Sequence[tuple[object, int]] | None = None,
+          text_columns: Collection[int] = ()) -> str:
     """An HTML table (in a horizontally scrollable box); every cell formatted and escaped.
 
     Parameters
@@ -172,6 +173,8 @@ def table(header: Sequence[object], rows: Iterable[Sequence[object]], *,
         A first heading row over the columns: each group spans ``span`` columns, in order,
         the spans adding up to the columns; a group whose heading is empty leaves its
         columns' headings on both rows.
+    text_columns : collection of int, optional
+        Columns (0-based) of words, aligned left (class ``text``); numbers align right.
 
     Examples
     --------
@@ -185,18 +188,23 @@ def table(header: Sequence[object], rows: Iterable[Sequence[object]], *,
     '<thead><tr><th rowspan="2">n</th><th colspan="2">Knee</th></tr><tr><th>min</th><th>max</th></tr></thead>'
     >>> '<td data-label="Knee max">3</td>' in grouped
     True
+    >>> '<tbody><tr><td class="text">knee</td><td>3</td>' in table(
+    ...     ["joint", "deg"], [["knee", 3]], text_columns={0})
+    True
     """  # noqa: E501
     names = [escape(h) if not isinstance(h, Markup) else "" for h in header]
     if groups is None:
-        head = "<tr>" + "".join(f"<th>{cell(h)}</th>" for h in header) + "</tr>"
+        head = "<tr>" + "".join(f"<th{_text(k, text_columns)}>{cell(h)}</th>"
+                                for k, h in enumerate(header)) + "</tr>"
     else:
-        head = _grouped_head(header, groups, names)
+        head = _grouped_head(header, groups, names, text_columns)
     body = []
     for i, row in enumerate(rows):
         rc = row_css[i] if row_css is not None and i < len(row_css) else None
         tds = "".join(
-            (f'<td data-label="{names[k]}">' if labels and k < len(names) and names[k]
-             else "<td>") + cell(c) + "</td>" for k, c in enumerate(row))
+            "<td" + _text(k, text_columns)
+            + (f' data-label="{names[k]}"' if labels and k < len(names) and names[k] else "")
+            + ">" + cell(c) + "</td>" for k, c in enumerate(row))
         body.append((f'<tr class="{escape(rc)}">' if rc else "<tr>") + tds + "</tr>")
     cap = f"<caption>{escape(caption)}</caption>" if caption else ""
     cls = f' class="{escape(css)}"' if css else ""
@@ -204,8 +212,12 @@ def table(header: Sequence[object], rows: Iterable[Sequence[object]], *,
             f"{''.join(body)}</tbody></table></div>")
 
 
+def _text(column: int, text_columns: Collection[int]) -> str:
+    return ' class="text"' if column in text_columns else ""
+
+
 def _grouped_head(header: Sequence[object], groups: Sequence[tuple[object, int]],
-                  names: list[str]) -> str:
+                  names: list[str], text_columns: Collection[int]) -> str:
     """The two heading rows of :func:`table` with ``groups``; prefixes ``names`` in place."""
     spans = [span for _, span in groups]
     if any(not isinstance(n, int) or n < 1 for n in spans) or sum(spans) != len(header):
@@ -213,10 +225,12 @@ def _grouped_head(header: Sequence[object], groups: Sequence[tuple[object, int]]
     top, below, k = [], [], 0
     for heading, span in groups:
         if heading == "":
-            top += [f'<th rowspan="2">{cell(h)}</th>' for h in header[k : k + span]]
+            top += [f'<th rowspan="2"{_text(j, text_columns)}>{cell(header[j])}</th>'
+                    for j in range(k, k + span)]
         else:
             top.append(f'<th colspan="{span}">{cell(heading)}</th>')
-            below += [f"<th>{cell(h)}</th>" for h in header[k : k + span]]
+            below += [f"<th{_text(j, text_columns)}>{cell(header[j])}</th>"
+                      for j in range(k, k + span)]
             if not isinstance(heading, Markup):
                 for j in range(k, k + span):
                     names[j] = f"{escape(heading)} {names[j]}" if names[j] else ""
@@ -245,21 +259,33 @@ UNIT_SUFFIXES = (
 )
 
 
-def label(key: str, labels: dict[str, str] | None = None) -> str:
-    """A human label for a snake_case key: ``labels[key]`` if given, else words and the unit.
+#: Labels of settings and provenance keys that the words and the unit would not give.
+KEY_LABELS = {
+    "kp_per_s2": "Kp (1/s²)", "td_s": "Td (s)", "kd_per_s": "Kd (1/s)", "ts_s": "Ts (s)",
+    "sha256": "SHA-256", "model_mass_error": "Model mass error (fraction)",
+    "friction_compensation": "Friction compensation", "substeps_per_tick": "Substeps per tick",
+    "rom_k_sd": "ROM tightened by (SD)", "gonioflow_version": "gonioflow version",
+    "input": "Angles CSV", "file": "File", "sidecar": "Sidecar",
+}
 
-    The unit comes from the key's suffix (:data:`UNIT_SUFFIXES`); a dotted key is labelled by
-    its parts joined with ``›``.
+
+def label(key: str, labels: dict[str, str] | None = None) -> str:
+    """A human label for a snake_case key: from ``labels``, :data:`KEY_LABELS`, or its words.
+
+    ``labels`` first, then :data:`KEY_LABELS`, else the key's words and the unit of its suffix
+    (:data:`UNIT_SUFFIXES`); a dotted key is labelled by its parts joined with ``›``.
 
     Examples
     --------
     >>> label("normalized_ise_deg2"), label("backrest_deg"), label("plant.height_m")
     ('Normalized ise (deg²)', 'Backrest (deg)', 'Plant › Height (m)')
-    >>> label("kp_per_s2", {"kp_per_s2": "Kp (1/s²)"})
-    'Kp (1/s²)'
+    >>> label("kp_per_s2"), label("kp_per_s2", {"kp_per_s2": "Kp"})
+    ('Kp (1/s²)', 'Kp')
     """
     if labels and key in labels:
         return labels[key]
+    if key in KEY_LABELS:
+        return KEY_LABELS[key]
     if "." in key:
         return " › ".join(label(part, labels) if i == len(key.split(".")) - 1
                           else _words(part) for i, part in enumerate(key.split(".")))

@@ -801,14 +801,6 @@ _SCORE_ROWS = [
 ]
 _TIMING_ROWS = [("mean_s", "mean"), ("sd_s", "SD"), ("p50_s", "p50"), ("p99_s", "p99"),
                 ("max_s", "max")]
-#: Labels of settings and provenance keys that :func:`gonioflow.pages.label` would not guess.
-LABELS = {
-    "kp_per_s2": "Kp (1/s²)", "td_s": "Td (s)", "kd_per_s": "Kd (1/s)", "ts_s": "Ts (s)",
-    "sha256": "SHA-256", "model_mass_error": "Model mass error (fraction)",
-    "friction_compensation": "Friction compensation", "substeps_per_tick": "Substeps per tick",
-    "rom_k_sd": "ROM tightened by (SD)", "gonioflow_version": "gonioflow version",
-    "input": "Angles CSV", "file": "File", "sidecar": "Sidecar",
-}
 
 
 def _timing_rows(ct: dict) -> list[list[object]]:
@@ -823,7 +815,7 @@ def _timing_rows(ct: dict) -> list[list[object]]:
 
 
 def _labelled(value: object) -> list[list[object]]:
-    return [[label(k, LABELS), v] for k, v in flatten(value)]
+    return [[label(k), v] for k, v in flatten(value)]
 
 
 def report_html(scores: dict, pngs: dict[str, bytes], *, title: str = "gonioflow replay",
@@ -893,7 +885,7 @@ def report_html(scores: dict, pngs: dict[str, bytes], *, title: str = "gonioflow
                                                                           {})))])]
     rt = scores.get("realtime")
     if rt:
-        rows = [[label(k, LABELS), v] for k, v in rt.items() if k not in ("lateness_s", "misses")]
+        rows = [[label(k), v] for k, v in rt.items() if k not in ("lateness_s", "misses")]
         rows += [[f"Lateness, {k} (s)", v] for k, v in rt.get("lateness_s", {}).items()]
         inner = [table(["", "value"], rows)]
         if rt.get("misses"):

@@ -32,7 +32,7 @@ import numpy as np
 
 from gonioflow import __version__
 from gonioflow.joints import JOINTS
-from gonioflow.pages import banner, details, figure, flatten, fmt, page
+from gonioflow.pages import banner, details, figure, flatten, fmt, label, page
 from gonioflow.pages import escape as esc
 from gonioflow.pages import table as html_table
 from gonioflow.plotting import axes_title, margins_in, png_bytes, pyplot
@@ -45,10 +45,10 @@ if TYPE_CHECKING:
 _MAX_ANNOTATED_CELLS = 80
 _MAX_LISTED_CASES = 200
 _REPORT_SCOPES = ("design_range", "beyond_design_range", "all")
-_SCOPE_TITLES = {"design_range": "design range", "beyond_design_range": "beyond it",
-                 "all": "all cases"}
+_SCOPE_TITLES = {"design_range": "design\u00a0range", "beyond_design_range": "beyond\u00a0it",
+                 "all": "all\u00a0cases"}  # (no-break spaces: a scope stays on one line)
 _CRITERION_TITLES = {"worst_torque_peak": "peak torque (% of limit)",
-                     "worst_normalized_ise": "normalized ISE (deg^2)"}
+                     "worst_normalized_ise": "normalized ISE (deg²)"}
 
 
 def _outline(ax, mask: np.ndarray, **style) -> None:
@@ -216,7 +216,7 @@ def sweep_pngs(table: pd.DataFrame, *, exercises=None) -> dict[str, bytes]:
 def _share_text(share: dict) -> str:
     if share["fraction"] is None:
         return "-"
-    return f"{share['count']} ({100.0 * share['fraction']:.3g} %)"
+    return f"{share['count']}\u00a0({100.0 * share['fraction']:.3g}\u00a0%)"  # kept on one line
 
 
 def _shares_rows(summary: dict) -> list[list]:
@@ -315,19 +315,22 @@ def report_html(summary: dict, table: pd.DataFrame, images: dict[str, bytes], *,
         "<p>Count (and % of the scope's cases, failed ones included). Path tolerance "
         f"exceeded: stopped for tracking, or an error above "
         f"{esc(fmt(summary.get('path_tolerance_deg')))} deg.</p>",
-        html_table(["exercise", "scope", "cases", "saturated (any motor)",
-                "path tolerance exceeded", "stopped", "failed", "completed",
-                *(f"{j} motor saturated" for j in JOINTS)], _shares_rows(summary)),
+        html_table(["Exercise", "Scope", "Cases", "Saturated (any motor)",
+                    "Path tolerance exceeded", "Stopped", "Failed", "Completed", *JOINTS],
+                   _shares_rows(summary), css="cards", labels=True,
+                   groups=[("", 8), ("Motor saturated", len(JOINTS))], text_columns={0, 1}),
         "<h2>Worst cases per exercise and motor</h2>",
-        html_table(["exercise", "scope", "motor", "criterion", "value", "case_id", "height_m",
-                "mass_kg", "sex", "kp_per_s2", "td_s", "model_mass_error", "status"],
-               _worst_rows(summary)),
+        html_table(["Exercise", "Scope", "Motor", "Criterion", "Value", "case", "height (m)",
+                    "mass (kg)", "sex", "Kp (1/s²)", "Td (s)", "model mass error",
+                    "status"], _worst_rows(summary), css="cards", labels=True,
+                   groups=[("", 5), ("Worst case", 8)], text_columns={0, 1, 2, 3, 8, 12}),
         f"<h2>Stopped and failed cases ({trouble_count})</h2>",
     ]
     if trouble:
-        parts.append(html_table(["case_id", "exercise", "in design range", "height_m", "mass_kg",
-                             "status", "stop_reason", "stop_joint", "stop_time_s", "failure"],
-                            trouble))
+        parts.append(html_table(["Case", "Exercise", "In design range", "Height (m)",
+                                 "Mass (kg)", "Status", "Stop reason", "Stop joint",
+                                 "Stop time (s)", "Failure"], trouble, css="cards",
+                                labels=True, text_columns={1, 2, 5, 6, 7, 9}))
         if trouble_count > len(trouble):
             parts.append(f"<p>(the first {len(trouble)} of {trouble_count} are listed)</p>")
     else:
@@ -337,5 +340,6 @@ def report_html(summary: dict, table: pd.DataFrame, images: dict[str, bytes], *,
     parts.append("<h2>Provenance</h2>")
     sections = {**provenance, "summary settings": settings, "sweep axes": summary.get("axes")}
     for name, value in sections.items():
-        parts.append(details(str(name), [html_table(["key", "value"], flatten(value))]))
+        rows = [[label(k), v] for k, v in flatten(value)]
+        parts.append(details(str(name), [html_table(["Key", "Value"], rows)]))
     return page(title, parts, lead=lead)

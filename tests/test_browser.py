@@ -165,3 +165,35 @@ def test_replay_report_in_a_browser(browser, demo, tmp_path):
     shot.parent.mkdir(parents=True, exist_ok=True)
     assert browser.save_screenshot(str(shot))
     assert shot.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_sweep_report_tables_fit_1280_px_and_a_phone(browser, tmp_path):
+    """The sweep page (from a synthetic sweep table, with stopped and failed cases): no table
+    scrolls sideways at 1280 px, and on a phone the page itself does not."""
+    from test_sweep_summary import frame, stop_table
+
+    from gonioflow.studies.report import report_html
+    from gonioflow.studies.summary import summarize_sweep
+
+    rows = stop_table().to_dict("records")
+    for r in rows:  # the longest of the six exercises' names
+        r["exercise"] = "resisted_quadriceps_extension"
+    rows[3]["failure"] = "subject out of model range: height 1.70 m below the 1.44 m of Table 1"
+    table = frame(rows)
+    path = tmp_path / "report.html"
+    path.write_text(report_html(summarize_sweep(table, path_tolerance_deg=10.0), table, {},
+                                provenance={"inputs": {"table": "sweep.parquet"}}))
+    _open(browser, path)
+    first = browser.execute_script("return document.body.firstElementChild.id")
+    assert first == "verdict"
+    wide = browser.execute_script(
+        "document.querySelectorAll('details').forEach(d => { d.open = true; });"
+        "return Array.from(document.querySelectorAll('.scroll'))"
+        ".filter(b => b.scrollWidth > b.clientWidth)"
+        ".map(b => b.previousElementSibling.textContent)")
+    assert wide == [], f"tables that scroll sideways at 1280 px (after the heading): {wide}"
+    cards = browser.execute_script("return document.querySelectorAll('table.cards').length")
+    assert cards == 3  # shares, worst cases, stopped and failed: one card per row on a phone
+    _open(browser, path, PHONE_PX, 844)
+    scroll, client = _no_horizontal_scroll(browser)
+    assert scroll <= client, f"{scroll} px of content in {client} px on a phone"

@@ -132,14 +132,19 @@ def test_report_is_well_formed_and_self_contained():
         assert base64.b64decode(img["src"].split(",", 1)[1]) == png
     text = "".join(c.text)
     # the verdict first, before any table
-    assert page.index(summary["verdict"]) < page.index("<table>")
+    assert page.index(summary["verdict"]) < page.index("<table")
     assert summary["verdict_beyond_design_range"] in text
-    # provenance: inputs, settings, version, axes
-    assert "sweep.parquet" in text and "max_saturated_s" in text
-    assert __version__ in text and "gonioflow_version" in text
+    # provenance: inputs, settings, version, axes, with human labels and units
+    assert "sweep.parquet" in text and "<td>Max saturated (s)</td><td>0.2</td>" in page
+    assert __version__ in text and f"<td>gonioflow version</td><td>{__version__}</td>" in page
+    assert "<td>Kp (1/s²)</td><td>150</td>" in page and "_per_s2" not in text
+    # each table reads as cards on a phone: every cell labelled with its heading (and group)
+    assert '<th colspan="3">Motor saturated</th>' in page
+    assert '<td data-label="Motor saturated knee">' in page
+    assert '<td data-label="Worst case height (m)">' in page
     assert "1.44, 1.5, 1.6, 1.7, 1.8, 1.85, 1.9" in text
     # shares and worst cases
-    assert "21 (70 %)" in text
+    assert "21\u00a0(70\u00a0%)" in text  # one line: no-break spaces
     assert "157.2" in text
 
 

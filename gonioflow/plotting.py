@@ -68,16 +68,16 @@ def panels(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float],
 
     Without ``reuse``: ``pyplot().subplots(nrows, ncols, figsize=figsize, **kwargs)``, a new
     figure the caller closes. With ``reuse`` (a name, such as ``"overlay"``): this process's
-    figure of that name and shape, made the first time and handed back every later time
-    cleared of everything drawn on it (the lines, patches, collections, texts, images, tables,
-    containers and legends of its panels and of the figure; limits autoscaled again, the
-    colour cycle restarted, every panel visible). Titles, axis labels, tick settings, aspect
-    and margins stay as the last plot set them: a plot drawn on it sets every one it uses
-    (as gonioflow's do). Drawn so, it gives the same picture as on a new figure (the tests
-    compare the PNG bytes) at about half the cost: its panels and their ticks are made once.
-    :func:`png_bytes` clears it after saving (its data is not kept); it is not pyplot's and is
-    never closed. Not for panels added later (colour bars, insets), nor for threads drawing
-    at once.
+    figure of that name and shape, made the first time and handed back every later time, resized
+    to ``figsize`` and cleared of everything drawn on it (the lines, patches, collections,
+    texts, images, tables, containers and legends of its panels and of the figure; limits
+    autoscaled again, the colour cycle restarted, every panel visible). Titles, axis labels,
+    tick settings, aspect and margins stay as the last plot set them: a plot drawn on it sets
+    every one it uses (as gonioflow's do). Drawn so, it gives the same picture as on a new
+    figure (the tests compare the PNG bytes) at about half the cost: its panels and their ticks
+    are made once. :func:`png_bytes` clears it after saving (its data is not kept); it is not
+    pyplot's and is never closed. Not for panels added later (colour bars, insets), nor for
+    threads drawing at once.
 
     Examples
     --------
@@ -95,7 +95,7 @@ def panels(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float],
     """
     if reuse is None:
         return pyplot().subplots(nrows, ncols, figsize=figsize, **kwargs)
-    key = (reuse, nrows, ncols, tuple(figsize), repr(sorted(kwargs.items())))
+    key = (reuse, nrows, ncols, repr(sorted(kwargs.items())))
     made = _REUSED.get(key)
     if made is None:
         from matplotlib.figure import Figure
@@ -105,6 +105,8 @@ def panels(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float],
         made = _REUSED[key] = (fig, fig.subplots(nrows, ncols, **kwargs))
         return made
     _clear(made[0])
+    if tuple(float(v) for v in made[0].get_size_inches()) != tuple(map(float, figsize)):
+        made[0].set_size_inches(figsize)
     return made
 
 

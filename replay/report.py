@@ -657,8 +657,16 @@ def leg_png(result: ReplayResult, lengths_m, *, instants: int = 6,
     lo, hi = both.min(axis=0) - pad, both.max(axis=0) + pad
     cols = min(3, len(ticks))
     rows = -(-len(ticks) // cols)
-    fig, axes = panels(rows, cols, figsize=(3.6 * cols, 3.4 * rows + 0.8), squeeze=False,
-                       reuse=LEG_PLOT)
+    # each panel as tall as the leg's extent at equal scales needs (a heel slide's flat leg
+    # gets flat panels, not bands of white), within 1.3 to 3.4 in
+    left, right, top, wspace, gap = 0.6, 0.15, 0.75, 0.3, 0.8  # gap: between rows, in
+    bottom = 0.5 + 0.22  # the legend's one row (desired, actual, hip)
+    width = 3.6 * cols
+    panel_w = (width - left - right) / (cols + (cols - 1) * wspace)
+    panel_h = round(min(max(panel_w * (hi[1] - lo[1]) / (hi[0] - lo[0]), 1.3), 3.4), 1)
+    height = top + bottom + panel_h * rows + gap * (rows - 1)
+    hspace = gap / panel_h
+    fig, axes = panels(rows, cols, figsize=(width, height), squeeze=False, reuse=LEG_PLOT)
     for ax in axes.ravel()[len(ticks):]:
         ax.set_visible(False)
     for ax, k, d, a in zip(axes.ravel(), ticks, desired, actual, strict=False):
@@ -673,9 +681,9 @@ def leg_png(result: ReplayResult, lengths_m, *, instants: int = 6,
         ax.set_ylabel("y (m)", fontsize=10)
         ax.tick_params(labelsize=9)
         ax.grid(alpha=0.3)
-    lines = legend_below(fig, axes[:1, :1])
-    margins_in(fig, left=0.6, right=0.15, top=0.55, bottom=0.5 + 0.22 * lines, wspace=0.3,
-               hspace=0.35)
+    legend_below(fig, axes[:1, :1])
+    margins_in(fig, left=left, right=right, top=top, bottom=bottom, wspace=wspace,
+               hspace=hspace)
     fig.suptitle(_title(name, "leg, thigh-shank-foot (hip at the origin)", r.stop))
     return png_bytes(fig, dpi=90)
 

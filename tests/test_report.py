@@ -6,6 +6,7 @@ columns (tracking errors by hand), the posture mapping's formulas written out he
 
 from __future__ import annotations
 
+import io
 import json
 import re
 import shutil
@@ -316,6 +317,59 @@ def test_the_leg_drawing_is_large():
     assert width / 3 >= 300 and height / 2 >= 250
 
 
+def _leg_pose(r, q_deg):
+    """The replay ``r`` with every tick, desired and actual, at the robot angles ``q_deg``."""
+    from dataclasses import replace
+
+    q = np.tile(np.radians(q_deg), (len(r.time_s), 1))
+    return replace(r, q=q, q_ref=q)
+
+
+def _spine_lines(dark: np.ndarray, min_run: int) -> list[int]:
+    """Rows of ``dark`` (a boolean image) holding a dark run of ``min_run`` pixels or more,
+    consecutive rows merged (a spine drawn over two rows is one line)."""
+    padded = np.pad(dark, ((0, 0), (1, 1))).astype(np.int8)
+    runs = []
+    for row in padded:
+        edges = np.flatnonzero(np.diff(row))
+        runs.append(int(np.max(edges[1::2] - edges[::2], initial=0)))
+    rows = np.flatnonzero(np.array(runs) >= min_run)
+    return [int(g[0]) for g in np.split(rows, np.flatnonzero(np.diff(rows) > 1) + 1) if len(g)]
+
+
+def test_the_leg_panels_are_as_tall_as_the_leg_at_equal_scales():
+    """A flat leg (a heel slide's) gets flat panels, not bands of white; an upright one tall
+    panels; at the same width. Each panel's frame, measured in the picture, is as high over
+    its width as the leg's extent (plus the 5 % margin): equal scales."""
+    import matplotlib.image
+
+    m, r = _result()
+    l1, l2, l3 = m.lengths_m
+    pad = 0.05 * (l1 + l2 + l3)
+    poses = {  # robot angles (deg), and the leg's extent x by y (m) from its geometry
+        "flat": ([0.0, 0.0, 90.0], (l1 + l2, l3)),          # thigh, shank along x, foot up
+        "upright": ([90.0, -90.0, 90.0], (l2, l1 + l3)),    # thigh up, shank along x, foot up
+    }
+    sizes = {}
+    for name, (q_deg, (ex, ey)) in poses.items():
+        png = leg_png(_leg_pose(r, q_deg), m.lengths_m)
+        sizes[name] = struct.unpack(">II", png[16:24])
+        rgb = matplotlib.image.imread(io.BytesIO(png), format="png")[..., :3]
+        dark = np.all(rgb < 0.3, axis=2)
+        rows = _spine_lines(dark, 200)         # top and bottom frame lines, two rows of panels
+        cols = _spine_lines(dark.T, 100)       # left and right frame lines, three panels
+        assert len(rows) == 4 and len(cols) == 6, (name, rows, cols)
+        box_h = [rows[1] - rows[0], rows[3] - rows[2]]
+        box_w = [cols[1] - cols[0], cols[3] - cols[2], cols[5] - cols[4]]
+        aspect = (ey + 2 * pad) / (ex + 2 * pad)
+        for h in box_h:
+            for w in box_w:
+                assert h / w == pytest.approx(aspect, rel=0.03), name
+            assert h >= 100  # the flat leg: about 1.2 in at 90 dpi, readable
+    assert sizes["flat"][0] == sizes["upright"][0] >= 900
+    assert sizes["flat"][1] < 0.7 * sizes["upright"][1]
+
+
 def test_detail_plots_drawn_on_one_figure_equal_each_drawn_alone():
     """plot_pngs draws its plots one after the other on one figure: no artist of the plot
     before (lines, saturation lines, the stop's line, the legend) is left in the next one."""
@@ -362,6 +416,7 @@ def test_plots_on_reused_figures_equal_plots_on_new_ones(monkeypatch):
     overlay_png(other, backrest_deg=None, rom_deg=rom, violations=violation, name="b_ref.csv")
     leg_png(other, m.lengths_m, instants=4, name="b_ref.csv")  # 2 x 2 panels: another figure
     leg_png(other, m.lengths_m, instants=5, name="b_ref.csv")  # 2 x 3, one panel hidden
+    leg_png(_leg_pose(r, [0.0, 0.0, 90.0]), m.lengths_m)  # a flat leg: the figure resized
     thumbnail_png(other, backrest_deg=None, joint="ankle")
     plot_pngs(other, plots=["torque"])
     again = {"leg": leg_png(r, m.lengths_m), "thumbnail": thumbnail_png(r, backrest_deg=180.0),

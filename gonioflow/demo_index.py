@@ -172,7 +172,8 @@ def demo_index_html(exercises: Sequence[IndexExercise], *, table6_html: str = ""
                if not ex.replays for s, (st, d) in ex.stages.items() if st == "refused"][:6]
     rows = []
     for ex in exercises:
-        stages = "; ".join(f"{s} {ex.stages[s][0]}" for s in STAGES if s in ex.stages)
+        stages = "; ".join(f"{s} {ex.stages[s][0].replace('_', ' ')}" for s in STAGES
+                           if s in ex.stages)  # "replay not safe", not the key "not_safe"
         rows.append([raw(f"<strong>{escape(ex.name)}</strong><br>"
                          f'<span class="paper">{escape(stages)}</span>'),
                      raw(_thumb(ex)), raw(_verdicts(ex)), raw(_scores(ex)), raw(_links(ex))])

@@ -89,6 +89,9 @@ def test_demo_replays_both_ways_and_shows_both_verdicts(demo):
         shown = re.findall(r'<span class="status [a-z]+">(SAFE|NOT SAFE)</span>', row)
         word = {"safe": "SAFE", "not_safe": "NOT SAFE"}
         assert shown == [word[paper["verdict"]["status"]], word[fc["verdict"]["status"]]]
+        stages = re.search(r'<span class="paper">([^<]*)</span>', row).group(1)
+        assert f"replay {paper['verdict']['status'].replace('_', ' ')}" in stages
+        assert "_" not in stages  # words, not the statuses' keys
     # the paper's law trails the heel slide (lag, friction named); compensation tracks it
     heel = json.loads((out / "06_heel_slide_replay" / "scores.json").read_text())["verdict"]
     assert heel["diagnosis"][0]["kind"] == "lag" and "--friction-compensation" in heel["advice"][0]

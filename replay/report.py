@@ -923,11 +923,35 @@ _PLOT_CAPTIONS = {
 }
 
 
+#: Labels of the verdict's diagnosis keys (``scores.json`` ``verdict.diagnosis``) that their
+#: words would not make clear.
+DIAGNOSIS_LABELS = {
+    "count": "Violations", "first_s": "First starts at (s)", "last_s": "Last ends at (s)",
+    "total_s": "Time in violation (s)", "delay_s": "Delay fitted (s)",
+    "explained": "Share of the error the delay explains",
+    "response_s": "Closed-loop response time (s)",
+    "reference_speed_max_deg_s": "Reference speed max (deg/s)",
+    "expected_friction_lag_s": "Lag from the viscous friction alone (s)",
+    "saturated_s_max": "Longest saturation (s)", "allowed_s": "Saturation allowed (s)",
+    "excess_pct": "Excess (% of the limit)", "rom_deg": "Range of motion (deg)",
+    "reference_beyond": "The reference itself goes past it",
+    "worst_deg": "Worst angle (deg)", "margin_deg": "Margin allowed (deg)",
+}
+
+
 def _diagnosis_text(item: object) -> str:
+    """One diagnosis as ``Label: value; ...`` (escaped), its keys as in :data:`DIAGNOSIS_LABELS`.
+
+    Examples
+    --------
+    >>> _diagnosis_text({"kind": "lag", "reference_speed_max_deg_s": 82.4, "delay_s": 0.12})
+    'Kind: lag; Reference speed max (deg/s): 82.4; Delay fitted (s): 0.12'
+    """
     from gonioflow.pages import escape
 
     if isinstance(item, dict):
-        return escape("; ".join(f"{k}: {fmt(v)}" for k, v in flatten(item)))
+        return escape("; ".join(f"{label(k, DIAGNOSIS_LABELS)}: {fmt(v)}"
+                                for k, v in flatten(item)))
     return escape(item)
 
 

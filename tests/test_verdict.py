@@ -168,3 +168,34 @@ def test_the_verdict_block_has_the_agreed_keys():
     assert v == {**v, "status": "safe", "safe": True, "violations": [], "advice": [],
                  "diagnosis": []}
     assert v["summary"].startswith("safe: ")
+
+
+def test_every_diagnosis_key_reads_as_words_in_the_report():
+    """The report's Diagnosis (folded) names each key of a real lag, saturation and range of
+    motion diagnosis in words with its unit, never as the key itself."""
+    import re
+
+    from gonioflow.replay.report import _diagnosis_text
+
+    lag = replay_stage(_knee_wave(), ReplaySettings(), reference_info={"file": "w.csv"})
+    limits = ((-0.5, 0.5), (np.radians(-80.0), np.radians(-50.0)), (1.0, 2.2))
+    rom = replay_stage(_knee_wave(amplitude_deg=30.0, w_rad_s=1.0, limits=limits),
+                       ReplaySettings(friction_compensation=True), reference_info={"file": "w"})
+    t = np.arange(51) * TS
+    q = np.tile(Q0, (t.size, 1))
+    plant = NukawaModel.table1()
+    ctrl = ComputedTorqueController(plant, torque_limits_nm=(300.0, 371.377, 102.689))
+    sup = Supervisor(None, path_tolerance_deg=1e6)
+    r = replay(t, q, 0 * q, 0 * q, plant=SimPlant(plant), controller=ctrl, supervisor=sup)
+    sat = verdict(r, sup, controller=ctrl, plant=plant,
+                  tau_demand_nm=torque_demand_nm(r, Reference(t, q, 0 * q, 0 * q), ctrl))
+    items = [*lag.verdict["diagnosis"], *rom.verdict["diagnosis"], *sat["diagnosis"]]
+    assert {d["kind"] for d in items} == {"lag", "rom", "saturation"}
+    for d in items:
+        text = _diagnosis_text(d)
+        names = [part.split(": ")[0] for part in text.split("; ")]
+        assert len(names) == len(d) and all("_" not in n for n in names), names
+        for key, name in zip(d, names, strict=True):
+            unit = re.search(r"_(deg|s|nm|pct)$", key)
+            if unit:  # the unit in words: deg, s, N m, %
+                assert {"deg": "deg", "s": "s)", "nm": "N m", "pct": "%"}[unit[1]] in name, key

@@ -36,7 +36,7 @@ table{border-collapse:collapse;margin:.5em 0;font-size:90%}
 caption{text-align:left;font-size:90%;color:#555;caption-side:top;padding:.2em 0}
 th,td{border:1px solid #bbb;padding:2px 6px;text-align:right;vertical-align:top}
 th:first-child,td:first-child{text-align:left}
-thead tr+tr th:first-child{text-align:right}th[colspan]{text-align:center}
+thead tr+tr th:first-child:not(.text){text-align:right}th[colspan]{text-align:center}
 th{background:#f3f3f3}
 td.text,th.text{text-align:left}
 img{max-width:100%;height:auto}
@@ -172,7 +172,8 @@ def table(header: Sequence[object], rows: Iterable[Sequence[object]], *,
     groups : sequence of (heading, span), optional
         A first heading row over the columns: each group spans ``span`` columns, in order,
         the spans adding up to the columns; a group whose heading is empty leaves its
-        columns' headings on both rows.
+        columns' headings on both rows. With ``labels``, a group's heading starts its
+        columns' labels (not a :class:`Markup` heading's: it is HTML, not a label).
     text_columns : collection of int, optional
         Columns (0-based) of words, aligned left (class ``text``); numbers align right.
 
@@ -192,7 +193,10 @@ def table(header: Sequence[object], rows: Iterable[Sequence[object]], *,
     ...     ["joint", "deg"], [["knee", 3]], text_columns={0})
     True
     """  # noqa: E501
-    names = [escape(h) if not isinstance(h, Markup) else "" for h in header]
+    names = [cell(h) if not isinstance(h, Markup) else "" for h in header]
+    if groups is not None and all(heading == "" for heading, _ in groups):
+        _grouped_head(header, groups, names, text_columns)  # (checks the spans)
+        groups = None  # no heading over any column: one heading row
     if groups is None:
         head = "<tr>" + "".join(f"<th{_text(k, text_columns)}>{cell(h)}</th>"
                                 for k, h in enumerate(header)) + "</tr>"
@@ -233,7 +237,7 @@ def _grouped_head(header: Sequence[object], groups: Sequence[tuple[object, int]]
                       for j in range(k, k + span)]
             if not isinstance(heading, Markup):
                 for j in range(k, k + span):
-                    names[j] = f"{escape(heading)} {names[j]}" if names[j] else ""
+                    names[j] = f"{cell(heading)} {names[j]}" if names[j] else ""
         k += span
     return f"<tr>{''.join(top)}</tr><tr>{''.join(below)}</tr>"
 
@@ -265,7 +269,8 @@ KEY_LABELS = {
     "sha256": "SHA-256", "model_mass_error": "Model mass error (fraction)",
     "friction_compensation": "Friction compensation", "substeps_per_tick": "Substeps per tick",
     "rom_k_sd": "ROM tightened by (SD)", "gonioflow_version": "gonioflow version",
-    "input": "Angles CSV", "file": "File", "sidecar": "Sidecar",
+    "kp": "Kp (1/s²)", "sidecar_sha256": "Sidecar SHA-256", "rom_policy": "ROM policy",
+    "rom_margin_deg": "ROM margin (deg)", "rom_check": "ROM check",
 }
 
 
@@ -287,8 +292,7 @@ def label(key: str, labels: dict[str, str] | None = None) -> str:
     if key in KEY_LABELS:
         return KEY_LABELS[key]
     if "." in key:
-        return " › ".join(label(part, labels) if i == len(key.split(".")) - 1
-                          else _words(part) for i, part in enumerate(key.split(".")))
+        return " › ".join(label(part, labels) for part in key.split("."))
     for suffix, unit in UNIT_SUFFIXES:
         if key.endswith(suffix) and len(key) > len(suffix):
             return f"{_words(key[:-len(suffix)])} ({unit})"
@@ -301,12 +305,16 @@ def _words(key: str) -> str:
 
 
 def flatten(value: object, prefix: str = "") -> list[tuple[str, object]]:
-    """Nested dicts as ``(dotted.key, value)`` rows; lists joined with commas.
+    """Nested dicts as ``(dotted.key, value)`` rows; lists of values joined with commas.
+
+    A list holding dicts or lists gives a row per value, its items numbered from 1.
 
     Examples
     --------
     >>> flatten({"a": {"b": 1, "c": [1, 2.5]}})
     [('a.b', 1), ('a.c', '1, 2.5')]
+    >>> flatten({"files": [{"name": "a.csv"}, {"name": "b.csv"}]})
+    [('files.1.name', 'a.csv'), ('files.2.name', 'b.csv')]
     """
     if isinstance(value, dict):
         out: list[tuple[str, object]] = []
@@ -314,6 +322,9 @@ def flatten(value: object, prefix: str = "") -> list[tuple[str, object]]:
             out += flatten(v, f"{prefix}.{k}" if prefix else str(k))
         return out
     if isinstance(value, list):
+        if any(isinstance(v, dict | list) for v in value):
+            return [row for i, v in enumerate(value, start=1)
+                    for row in flatten(v, f"{prefix}.{i}" if prefix else str(i))]
         return [(prefix, ", ".join(fmt(v) for v in value))]
     return [(prefix, value)]
 

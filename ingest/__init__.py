@@ -209,13 +209,23 @@ def read_recording(path: str | Path, *, allow_truncated: bool = False,
         raise InputError(source, f"cannot be read ({exc.strerror})") from None
     # hashlib releases the GIL on large buffers: the hash is taken while the bytes are parsed
     digest = hashlib.sha256()
-    hasher = threading.Thread(target=digest.update, args=(data,), daemon=True)
+    failed: list[BaseException] = []
+
+    def take_hash() -> None:
+        try:
+            digest.update(data)
+        except BaseException as exc:  # noqa: BLE001 - re-raised below, in this thread
+            failed.append(exc)
+
+    hasher = threading.Thread(target=take_hash, name="gonioflow-sha256", daemon=True)
     hasher.start()
     try:
         rec = parse_recording(data, source=source, allow_truncated=allow_truncated,
                               rate_hz=rate_hz)
     finally:
         hasher.join()
+    if failed:  # never a recording with the hash of nothing
+        raise failed[0]
     rec.sha256 = digest.hexdigest()
     log.info("%s: %s, %d device(s), %d event(s)", source, rec.format, len(rec.devices),
              len(rec.events))

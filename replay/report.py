@@ -663,7 +663,9 @@ def leg_png(result: ReplayResult, lengths_m, *, instants: int = 6,
     bottom = 0.5 + 0.22  # the legend's one row (desired, actual, hip)
     width = 3.6 * cols
     panel_w = (width - left - right) / (cols + (cols - 1) * wspace)
-    panel_h = round(min(max(panel_w * (hi[1] - lo[1]) / (hi[0] - lo[0]), 1.3), 3.4), 1)
+    extent_x, extent_y = float(hi[0] - lo[0]), float(hi[1] - lo[1])
+    aspect = extent_y / extent_x if extent_x > 0 and math.isfinite(extent_y) else 1.0
+    panel_h = round(min(max(panel_w * aspect, 1.3), 3.4), 1)
     height = top + bottom + panel_h * rows + gap * (rows - 1)
     hspace = gap / panel_h
     fig, axes = panels(rows, cols, figsize=(width, height), squeeze=False, reuse=LEG_PLOT)
@@ -822,8 +824,12 @@ def _timing_rows(ct: dict) -> list[list[object]]:
     return rows
 
 
+#: A replay's provenance: its ``input`` is the Angles CSV the reference was built from.
+_PROVENANCE_LABELS = {"input": "Angles CSV"}
+
+
 def _labelled(value: object) -> list[list[object]]:
-    return [[label(k), v] for k, v in flatten(value)]
+    return [[label(k, _PROVENANCE_LABELS), v] for k, v in flatten(value)]
 
 
 def report_html(scores: dict, pngs: dict[str, bytes], *, title: str = "gonioflow replay",

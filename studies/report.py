@@ -320,7 +320,7 @@ def report_html(summary: dict, table: pd.DataFrame, images: dict[str, bytes], *,
                    _shares_rows(summary), css="cards", labels=True,
                    groups=[("", 8), ("Motor saturated", len(JOINTS))], text_columns={0, 1}),
         "<h2>Worst cases per exercise and motor</h2>",
-        html_table(["Exercise", "Scope", "Motor", "Criterion", "Value", "case", "height (m)",
+        html_table(["Exercise", "Scope", "Motor", "Criterion", "Value", "ID", "height (m)",
                     "mass (kg)", "sex", "Kp (1/s²)", "Td (s)", "model mass error",
                     "status"], _worst_rows(summary), css="cards", labels=True,
                    groups=[("", 5), ("Worst case", 8)], text_columns={0, 1, 2, 3, 8, 12}),
@@ -340,6 +340,8 @@ def report_html(summary: dict, table: pd.DataFrame, images: dict[str, bytes], *,
     parts.append("<h2>Provenance</h2>")
     sections = {**provenance, "summary settings": settings, "sweep axes": summary.get("axes")}
     for name, value in sections.items():
-        rows = [[label(k), v] for k, v in flatten(value)]
-        parts.append(details(str(name), [html_table(["Key", "Value"], rows)]))
+        # a section that is one value (the version) is one row named as the section
+        rows = [[label(k), v]
+                for k, v in flatten(value, "" if isinstance(value, dict) else str(name))]
+        parts.append(details(label(str(name)), [html_table(["Key", "Value"], rows)]))
     return page(title, parts, lead=lead)

@@ -324,25 +324,52 @@ def test_a_truncated_last_row_of_a_large_file_is_refused_at_its_line(big, tmp_pa
         f"--allow-truncated keeps the complete rows, line {line}"]
 
 
-def test_a_large_files_hash_is_its_bytes_hash_and_a_refusal_leaves_no_thread(big, tmp_path):
+class _SlowSha256:
+    """hashlib.sha256 taking ``delay_s`` longer (or failing with ``fail``) in ``update``."""
+
+    real = staticmethod(__import__("hashlib").sha256)  # taken before any monkeypatch
+
+    def __init__(self, delay_s: float = 0.0, fail: BaseException | None = None):
+        self._digest, self._delay_s, self._fail = self.real(), delay_s, fail
+
+    def update(self, data) -> None:
+        import time
+
+        time.sleep(self._delay_s)
+        if self._fail is not None:
+            raise self._fail
+        self._digest.update(data)
+
+    def hexdigest(self) -> str:
+        return self._digest.hexdigest()
+
+
+def test_a_large_files_hash_is_its_bytes_hash_and_a_refusal_leaves_no_thread(
+        big, tmp_path, monkeypatch):
     """read_recording hashes the bytes while they are parsed (in a thread): the digest is
-    hashlib's of the whole file, and a refused file's hashing thread is joined, not left behind.
+    hashlib's of the whole file; a refused file's hashing thread is waited for, not left
+    running; a hash that fails is an error, never a recording with the hash of nothing.
     """
     import hashlib
     import threading
 
-    from gonioflow.ingest import read_recording
+    import gonioflow.ingest as ingest
 
     data, starts = big
     path = tmp_path / "big.txt"
     path.write_bytes(data)
-    assert read_recording(path).sha256 == hashlib.sha256(data).hexdigest()
+    assert ingest.read_recording(path).sha256 == hashlib.sha256(data).hexdigest()
+    # a slow hash (0.3 s) and a bad row: the refusal comes after the thread has ended
+    monkeypatch.setattr(ingest.hashlib, "sha256", lambda: _SlowSha256(delay_s=0.3))
     at = data.index(b"\t", starts[-2]) + 1
     path.write_bytes(data[:at] + b"x" + data[at:])
-    before = threading.active_count()
     with pytest.raises(InputError, match="non-integer value"):
-        read_recording(path)
-    assert threading.active_count() == before
+        ingest.read_recording(path)
+    assert [t for t in threading.enumerate() if t.name == "gonioflow-sha256"] == []
+    path.write_bytes(data)
+    monkeypatch.setattr(ingest.hashlib, "sha256", lambda: _SlowSha256(fail=MemoryError()))
+    with pytest.raises(MemoryError):
+        ingest.read_recording(path)
 
 
 def test_the_large_file_itself_is_read_here(big):

@@ -189,9 +189,23 @@ def test_repetition_cells_are_labelled_with_their_joint_and_quantity(replayed):
 def test_a_table_refuses_groups_that_do_not_cover_its_columns():
     from gonioflow.pages import table
 
-    for groups in ([("a", 2)], [("a", 1), ("b", 2), ("c", 1)], [("a", 0), ("b", 3)]):
+    for groups in ([("a", 2)], [("a", 1), ("b", 2), ("c", 1)], [("a", 0), ("b", 3)],
+                   [("", 2)]):
         with pytest.raises(ValueError, match="the table has 3"):
             table(["x", "y", "z"], [[1, 2, 3]], groups=groups)
+    # no heading over any column: one heading row, not an empty second one
+    plain = table(["x", "y"], [[1, 2]], groups=[("", 1), ("", 1)], labels=True)
+    assert plain == table(["x", "y"], [[1, 2]], labels=True) and "<tr></tr>" not in plain
+    # a heading None reads "-" in the heading and in the card label alike
+    assert '<th>-</th>' in table([None], [[1]]) and 'data-label="-"' in table(
+        [None], [[1]], labels=True)
+
+
+def test_a_leg_of_no_length_is_still_drawn():
+    m, r = _result()
+    with pytest.warns(UserWarning, match="singular"):  # matplotlib widens the empty limits
+        png = leg_png(r, (0.0, 0.0, 0.0))
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_without_the_demonstration_the_caption_says_so(replayed, tmp_path, capsys):
@@ -366,6 +380,10 @@ def test_the_leg_panels_are_as_tall_as_the_leg_at_equal_scales():
             for w in box_w:
                 assert h / w == pytest.approx(aspect, rel=0.03), name
             assert h >= 100  # the flat leg: about 1.2 in at 90 dpi, readable
+        # no bands of white: at most 1 in between the rows' frames, and the frames take all
+        # of the height but the title, the legend and that gap (2.5 in at 90 dpi)
+        assert rows[2] - rows[1] <= 90, (name, rows)
+        assert sizes[name][1] - sum(box_h) <= 2.5 * 90, (name, sizes[name], box_h)
     assert sizes["flat"][0] == sizes["upright"][0] >= 900
     assert sizes["flat"][1] < 0.7 * sizes["upright"][1]
 

@@ -161,7 +161,7 @@ def test_report_escapes_all_text_and_lists_stopped_and_failed():
     assert "<script" not in page and "<b>" not in page
     assert "&lt;script&gt;alert(1)&lt;/script&gt;" in page
     assert "&lt;b&gt;a&amp;b&lt;/b&gt;" in page
-    assert "inputs &lt;&amp;&gt;" in page and "a&quot;b&lt;c&gt;.csv" in page
+    assert "Inputs &lt;&amp;&gt;" in page and "a&quot;b&lt;c&gt;.csv" in page
     assert "x&lt;y&gt;" in page
     assert "b" not in c.tags
     text = "".join(c.text)

@@ -77,3 +77,28 @@ def test_sweep_docs_python_block_runs():
     assert [(r["height_m"], r["mass_kg"]) for r in rows] == [(1.5, 60.0), (1.5, 80.0),
                                                              (1.7, 60.0), (1.7, 80.0)]
     assert all(r["status"] == "completed" and r["knee_max_abs_error_deg"] < 10 for r in rows)
+
+
+def _python_blocks(path: Path) -> list[str]:
+    return re.findall(r"^```python\n(.*?)^```", path.read_text(), re.S | re.M)
+
+
+DOCS_WITH_PYTHON = sorted(p.name for p in (ROOT / "docs").glob("*.md") if _python_blocks(p))
+
+
+def test_the_docs_have_python_blocks():
+    assert {"replay.md", "sim.md", "sweep.md"} <= set(DOCS_WITH_PYTHON)
+
+
+@pytest.mark.parametrize("doc", DOCS_WITH_PYTHON)
+def test_every_python_block_of_the_docs_runs(doc):
+    """Each ```python block of docs/*.md runs as it stands, in a fresh namespace, beside the
+    bundled session (docs/sweep.md's is checked further above)."""
+    blocks = _python_blocks(ROOT / "docs" / doc)
+    cwd = os.getcwd()
+    os.chdir(ROOT / "data" / "session")
+    try:
+        for k, block in enumerate(blocks):
+            exec(compile(block, f"docs/{doc} block {k + 1}", "exec"), {})  # noqa: S102
+    finally:
+        os.chdir(cwd)

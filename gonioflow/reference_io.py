@@ -225,8 +225,12 @@ def _checked_table(frame: pd.DataFrame, *, source: str, row: str, first: int) ->
         r, col = map(int, bad[0])
         raise InputError(source, f"non-finite or non-numeric value in {REFERENCE_COLUMNS[col]}",
                          f"{row} {r + first}")
-    if values.shape[0] < 2 or np.any(np.diff(values[:, 0]) <= 0):
+    if values.shape[0] < 2:
         raise InputError(source, "time_s must strictly increase over two or more rows")
+    back = np.flatnonzero(np.diff(values[:, 0]) <= 0)
+    if back.size:  # the first sample not after the one before it
+        raise InputError(source, "time_s does not strictly increase",
+                         f"{row} {int(back[0]) + 1 + first}")
     step = float(np.median(np.diff(values[:, 0])))
     if step >= MILLISECOND_STEP_S:
         raise InputError(source, f"time_s steps by {step:.4g} s (median): the time stamps look "
@@ -591,11 +595,11 @@ def parse_reference(csv_text: str, sidecar_json: str | None, *, source: str,
     Traceback (most recent call last):
     ...
     gonioflow.errors.InputError: r.csv: samples must be 0.01 s apart (the robot's 100 Hz \
-controller), found a step of 0.02 s, line ...
+controller), found a step of 0.02 s, line 3
     """
     frame = parse_reference_csv(csv_text, source=source)
     return _reference_of(frame, sidecar_json, source=source, sidecar_source=sidecar_source,
-                         dt_s=dt_s)
+                         dt_s=dt_s, csv=True)
 
 
 def parse_reference_file(content: bytes, suffix: str, sidecar_json: str | None, *, source: str,
@@ -628,7 +632,7 @@ def parse_reference_file(content: bytes, suffix: str, sidecar_json: str | None, 
             raise InputError(sidecar_source, f"is not the sidecar {source} embeds: which one "
                              "holds? (write the reference again)")
     return _reference_of(frame, sidecar_json, source=source, sidecar_source=sidecar_source,
-                         dt_s=dt_s)
+                         dt_s=dt_s, csv=suffix == ".csv")
 
 
 def _without_written_ok(doc: object) -> object:
@@ -640,8 +644,12 @@ def _without_written_ok(doc: object) -> object:
 
 
 def _reference_of(frame: pd.DataFrame, sidecar_json: str | None, *, source: str,
-                  sidecar_source: str, dt_s: float | None) -> Reference:
-    """A checked Reference table and its sidecar text as a :class:`Reference`."""
+                  sidecar_source: str, dt_s: float | None, csv: bool) -> Reference:
+    """A checked Reference table and its sidecar text as a :class:`Reference`.
+
+    ``csv``: the table is a CSV's, a sample named by its line (the header is line 1), else by
+    its row (from 1).
+    """
     if sidecar_json is None:
         raise InputError(sidecar_source, "no such file: the reference's sidecar (written by "
                          "gonioflow reference beside REF.csv) is needed for its limits and "
@@ -650,11 +658,13 @@ def _reference_of(frame: pd.DataFrame, sidecar_json: str | None, *, source: str,
     t = frame["time_s"].to_numpy()
     if dt_s is not None:
         steps = t[1:] - t[:-1]
-        worst = int(abs(steps - dt_s).argmax())
-        if not math.isclose(steps[worst], dt_s, rel_tol=1e-6):
+        off = np.flatnonzero(np.abs(steps - dt_s) > 1e-6 * dt_s)  # math.isclose's rel_tol
+        if off.size:  # the first sample that is not dt_s after the one before it
+            first = int(off[0])
+            where = f"line {first + 3}" if csv else f"row {first + 2}"
             raise InputError(source, f"samples must be {dt_s:g} s apart (the robot's "
                              f"{1.0 / dt_s:g} Hz controller), found a step of "
-                             f"{steps[worst]:.6g} s", f"line {worst + 3}")
+                             f"{steps[first]:.6g} s", where)
         if not math.isclose(sidecar["dt_s"], dt_s, rel_tol=1e-9):
             raise InputError(sidecar_source, f"dt_s is {sidecar['dt_s']!r}, not the robot's "
                              f"{dt_s:g} s")

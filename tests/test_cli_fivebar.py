@@ -28,18 +28,33 @@ def paper_angles(n=321, duration_s=32.0):
                          "knee_flexion_deg": np.zeros(n), "ankle_dorsiflexion_deg": np.zeros(n)})
 
 
+def sidecar_doc(backrest_deg: float, dt_s: float) -> dict:
+    """A reference sidecar with what every reader asks of one: the period, the backrest and
+    Table 4's range of motion at that backrest, in robot joint angles."""
+    from gonioflow.trajectories.reference import robot_position_limits_rad
+    from gonioflow.trajectories.rom import table4_limits
+
+    lo, hi = robot_position_limits_rad(table4_limits(), backrest_deg=backrest_deg)
+    return {"dt_s": dt_s, "backrest_deg": backrest_deg,
+            "limits": {"position_rad": {f"q{k + 1}": [float(lo[k]), float(hi[k])]
+                                        for k in range(3)}}}
+
+
 def write_reference(path, angles: pd.DataFrame, backrest_deg=180.0, sidecar=True):
-    """A Reference CSV (robot joint space) and its sidecar, written by hand."""
+    """A Reference CSV (robot joint space, all its columns) and its sidecar, written by hand."""
     t = angles["time_s"].to_numpy()
     q1 = np.radians(angles["hip_flexion_deg"].to_numpy() - (180.0 - backrest_deg))
     q2 = -np.radians(angles["knee_flexion_deg"].to_numpy())
     q3 = np.radians(angles["ankle_dorsiflexion_deg"].to_numpy() + 90.0)
-    frame = pd.DataFrame({"time_s": t, "q1_rad": q1, "q2_rad": q2, "q3_rad": q3,
-                          "dq1_rad_s": np.gradient(q1, t), "dq2_rad_s": np.gradient(q2, t),
-                          "dq3_rad_s": np.gradient(q3, t)})
+    frame = pd.DataFrame({"time_s": t, "q1_rad": q1, "q2_rad": q2, "q3_rad": q3})
+    for k, q in enumerate((q1, q2, q3), start=1):
+        frame[f"dq{k}_rad_s"] = np.gradient(q, t)
+    for k in (1, 2, 3):
+        frame[f"ddq{k}_rad_s2"] = np.gradient(frame[f"dq{k}_rad_s"].to_numpy(), t)
     path.write_text(frame.to_csv(index=False, float_format="%.12f"))
     if sidecar:
-        path.with_suffix(".json").write_text(json.dumps({"backrest_deg": backrest_deg}))
+        path.with_suffix(".json").write_text(json.dumps(
+            sidecar_doc(backrest_deg, float(np.median(np.diff(t))))))
     return path
 
 
@@ -257,24 +272,31 @@ def test_bad_reference_inputs_are_refused(dirs, capsys):
     inp, out = dirs
     write_reference(inp / "lone.csv", paper_angles(), sidecar=False)
     assert_refused(["fivebar", str(inp / "lone.csv"), "-o", str(out / "x.csv")], capsys, out,
-                   "needs its sidecar lone.json")
-    (inp / "lone.json").write_text('{"posture": "supine"}')
+                   "lone.json: no such file: the reference's sidecar")
+    side = sidecar_doc(180.0, 0.1)
+    (inp / "lone.json").write_text(json.dumps({k: v for k, v in side.items()
+                                               if k != "backrest_deg"}))
     assert_refused(["fivebar", str(inp / "lone.csv"), "-o", str(out / "x.csv")], capsys, out,
-                   "lone.json: needs a number backrest_deg")
-    (inp / "lone.json").write_text('{"backrest_deg": 200}')
+                   "lone.json: has no backrest_deg")
+    (inp / "lone.json").write_text(json.dumps(side | {"backrest_deg": 200}))
     assert_refused(["fivebar", str(inp / "lone.csv"), "-o", str(out / "x.csv")], capsys, out,
                    "backrest_deg must be a number in 0..180 deg")
     text = (inp / "ref.csv").read_text().splitlines()
     cells = text[5].split(",")
     cells[1] = "nan"
     (inp / "nan.csv").write_text("\n".join(text[:5] + [",".join(cells)] + text[6:]) + "\n")
-    (inp / "nan.json").write_text('{"backrest_deg": 180}')
+    (inp / "nan.json").write_text(json.dumps(side))
     assert_refused(["fivebar", str(inp / "nan.csv"), "-o", str(out / "x.csv")], capsys, out,
                    "in q1_rad, line 6")
     (inp / "rep.csv").write_text("\n".join(text[:3] + [text[2]] + text[3:]) + "\n")
-    (inp / "rep.json").write_text('{"backrest_deg": 180}')
+    (inp / "rep.json").write_text(json.dumps(side))
     assert_refused(["fivebar", str(inp / "rep.csv"), "-o", str(out / "x.csv")], capsys, out,
                    "time_s does not strictly increase, line 4")
+    # a last row cut short (a copy interrupted): refused, as replay refuses it
+    (inp / "cut.csv").write_text("\n".join(text[:-1] + [text[-1][:12]]) + "\n")
+    (inp / "cut.json").write_text(json.dumps(side))
+    assert_refused(["fivebar", str(inp / "cut.csv"), "-o", str(out / "x.csv")], capsys, out,
+                   f"non-finite or non-numeric value in q1_rad, line {len(text)}")
     assert_refused(["fivebar", str(inp / "ref.csv"), "--backrest-deg", "180", "-o",
                     str(out / "x.csv")], capsys, out, "--backrest-deg is for an Angles CSV")
 

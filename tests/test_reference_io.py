@@ -57,6 +57,24 @@ def test_parse_reference_csv_refusals(ref):
     with pytest.raises(InputError, match="missing column"):
         parse_reference_csv(text.replace("q3_rad,", "q4_rad,", 1), source="r.csv")
     lines = text.splitlines()
-    lines[3] = lines[2]  # a repeated time
-    with pytest.raises(InputError, match="strictly increase"):
+    lines[3] = lines[2]  # a repeated time: named at its line (the header is line 1)
+    with pytest.raises(InputError, match="strictly increase, line 4$"):
         parse_reference_csv("\n".join(lines), source="r.csv")
+
+
+@pytest.mark.parametrize("suffix, where", [(".csv", "line 4"), (".parquet", "row 3"),
+                                           (".json", "row 3")])
+def test_a_step_off_the_robots_period_is_named_where_it_first_is(ref, suffix, where):
+    """The first sample not 0.02 s after the one before it: at its line (CSV) or row, even when
+    a later step is worse."""
+    from dataclasses import replace
+
+    from gonioflow.reference_io import parse_reference_file, sidecar_text
+
+    t = ref.time_s.copy()
+    t[2:] += 0.01          # the third sample 0.03 s after the second
+    t[50:] += 0.05         # a worse step further on
+    bad = replace(ref, time_s=t)
+    with pytest.raises(InputError, match=rf"found a step of 0\.03 s, {where}$"):
+        parse_reference_file(reference_bytes(bad, suffix), suffix, sidecar_text(ref),
+                             source=f"r{suffix}", sidecar_source="r.json", dt_s=0.02)

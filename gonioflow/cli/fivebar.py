@@ -24,9 +24,7 @@ from gonioflow.cli.files import load_geometry, read_input_text, refuse_overwriti
 from gonioflow.cli.outputs import argmin_text, margins_text, write_fivebar
 from gonioflow.errors import InputError
 
-REFERENCE_COLUMNS = ("time_s", "q1_rad", "q2_rad", "q3_rad")
-REFERENCE_RATES = ("dq1_rad_s", "dq2_rad_s")
-REFERENCE_ACCELERATIONS = ("ddq1_rad_s2", "ddq2_rad_s2")
+REFERENCE_COLUMNS = ("time_s", "q1_rad", "q2_rad", "q3_rad")  # a CSV with these: a Reference
 
 
 @dataclass(frozen=True)
@@ -423,19 +421,15 @@ def read_leg_input(path: Path, *, backrest_deg: float | None,
     from gonioflow.reference_io import check_backrest_deg
     from gonioflow.trajectories.fivebar import rho_from_anatomical
 
-    if path.suffix.lower() in (".parquet", ".mat", ".json"):  # gonioflow reference's others
+    reference = path.suffix.lower() in (".parquet", ".mat", ".json")  # reference's others
+    if not reference:
+        text = read_input_text(path)
+        reference = any(c in _header(text) for c in REFERENCE_COLUMNS[1:])
+    if reference:  # read and checked as replay reads it: one reader for the file kind
         if backrest_deg is not None:
             raise InputError(str(path), "--backrest-deg is for an Angles CSV: a Reference "
                              "gives backrest_deg in its sidecar")
-        return _read_reference_file(path)
-    text = read_input_text(path)
-    columns = _header(text)
-    if any(c in columns for c in REFERENCE_COLUMNS[1:]):
-        if backrest_deg is not None:
-            raise InputError(str(path), "--backrest-deg is for an Angles CSV: a Reference "
-                             "gives backrest_deg in its sidecar")
-        leg = _read_reference(path, text, accelerations)
-        return leg if not accelerations or leg.ddrho1 is not None else _differenced(leg)
+        return _read_reference_file(path, accelerations=accelerations)
     from gonioflow.angles_csv import parse_angles_csv
 
     frame = parse_angles_csv(text, source=str(path))
@@ -471,61 +465,13 @@ def _differenced(leg: LegInput) -> LegInput:
                    accelerations_from="finite differences")
 
 
-def _read_reference(path: Path, text: str, accelerations: bool = False) -> LegInput:
-    import pandas as pd
+def _read_reference_file(path: Path, *, accelerations: bool = False) -> LegInput:
+    """A reference in any format ``gonioflow reference`` writes, with its sidecar, checked.
 
-    from gonioflow.trajectories.fivebar import rho_from_anatomical
-    from gonioflow.trajectories.posture import robot_to_anatomical_deg
-
-    try:
-        frame = pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
-        raise InputError(str(path), f"not a readable CSV ({str(exc).strip()})") from None
-    frame.columns = [c.strip() for c in frame.columns]
-    missing = [c for c in REFERENCE_COLUMNS if c not in frame.columns]
-    if missing:
-        raise InputError(str(path), f"missing column(s) {', '.join(missing)} (a Reference CSV "
-                         f"has {', '.join(REFERENCE_COLUMNS)}, ...)")
-    if len(frame) < 2:
-        raise InputError(str(path), "fewer than two rows")
-    has_rates = all(c in frame.columns for c in REFERENCE_RATES)
-    has_acc = accelerations and all(c in frame.columns for c in REFERENCE_ACCELERATIONS)
-    used = [*REFERENCE_COLUMNS, *(REFERENCE_RATES if has_rates else ()),
-            *(REFERENCE_ACCELERATIONS if has_acc else ())]
-    values = {}
-    for col in used:
-        v = pd.to_numeric(frame[col].str.strip(), errors="coerce").to_numpy(dtype=float)
-        bad = np.flatnonzero(~np.isfinite(v))
-        if bad.size:
-            row = int(bad[0])
-            raise InputError(str(path), f"non-finite or non-numeric value "
-                             f"{frame[col].iloc[row]!r} in {col}", f"line {row + 2}")
-        values[col] = v
-    t = values["time_s"]
-    bad = np.flatnonzero(np.diff(t) <= 0)
-    if bad.size:
-        raise InputError(str(path), "time_s does not strictly increase",
-                         f"line {int(bad[0]) + 3}")
-    backrest = _sidecar_backrest(path)
-    hip, knee, _ = robot_to_anatomical_deg(np.degrees(values["q1_rad"]),
-                                           np.degrees(values["q2_rad"]),
-                                           np.degrees(values["q3_rad"]), backrest_deg=backrest)
-    rho1, rho2 = rho_from_anatomical(hip, knee, backrest_deg=backrest)
-    if has_rates:  # hip flexion rate = dq1, knee flexion rate = -dq2 (posture mapping)
-        drho1, drho2 = -values["dq1_rad_s"], -values["dq2_rad_s"]
-        rates = "velocity columns"
-    else:
-        drho1, drho2 = np.gradient(rho1, t), np.gradient(rho2, t)
-        rates = "finite differences"
-    leg = LegInput("Reference CSV", t, rho1, rho2, drho1, drho2, backrest, rates)
-    if has_acc:  # rho1 = 180 deg - q1, rho2 = -q2
-        leg = replace(leg, ddrho1=-values["ddq1_rad_s2"], ddrho2=-values["ddq2_rad_s2"],
-                      accelerations_from="acceleration columns")
-    return leg
-
-
-def _read_reference_file(path: Path) -> LegInput:
-    """A reference in another format ``gonioflow reference`` writes, with its sidecar."""
+    Read and checked by the reader ``gonioflow replay`` uses (its columns, values, sidecar and
+    range of motion); only the replay's period (0.02 s) is not asked of it: the five-bar's
+    kinematics hold at any sampling.
+    """
     from gonioflow.cli.files import read_reference
     from gonioflow.reference_io import check_backrest_deg
     from gonioflow.trajectories.fivebar import rho_from_anatomical
@@ -539,23 +485,15 @@ def _read_reference_file(path: Path) -> LegInput:
     q = np.degrees(ref.q_rad)
     hip, knee, _ = robot_to_anatomical_deg(q[:, 0], q[:, 1], q[:, 2], backrest_deg=backrest)
     rho1, rho2 = rho_from_anatomical(hip, knee, backrest_deg=backrest)
-    # hip flexion rate = dq1, knee flexion rate = -dq2 (posture mapping), as for the CSV
-    return LegInput(f"Reference {path.suffix.lower()[1:]}", ref.time_s, rho1, rho2,
-                    -ref.dq_rad_s[:, 0], -ref.dq_rad_s[:, 1], backrest, "velocity columns")
-
-
-def _sidecar_backrest(path: Path) -> float:
-    from gonioflow.reference_io import sidecar_backrest_deg
-
-    sidecar = path.with_suffix(".json")
-    if not sidecar.is_file():
-        raise InputError(str(path), f"a Reference CSV needs its sidecar {sidecar.name} "
-                         "(with backrest_deg) beside it")
-    try:
-        text = sidecar.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(str(sidecar), f"not readable JSON ({exc})") from None
-    return sidecar_backrest_deg(text, source=str(sidecar))
+    # hip flexion rate = dq1, knee flexion rate = -dq2 (posture mapping); rho1 = 180 deg - q1,
+    # rho2 = -q2
+    kind = "CSV" if path.suffix.lower() == ".csv" else path.suffix.lower()[1:]
+    leg = LegInput(f"Reference {kind}", ref.time_s, rho1, rho2, -ref.dq_rad_s[:, 0],
+                   -ref.dq_rad_s[:, 1], backrest, "velocity columns")
+    if accelerations:
+        leg = replace(leg, ddrho1=-ref.ddq_rad_s2[:, 0], ddrho2=-ref.ddq_rad_s2[:, 1],
+                      accelerations_from="acceleration columns")
+    return leg
 
 
 # --------------------------------------------------------------------------------------------

@@ -16,3 +16,6 @@ from __future__ import annotations
 ROBOT_TS_S = 0.02
 #: The same as a rate, Hz.
 ROBOT_RATE_HZ = 1.0 / ROBOT_TS_S
+#: The longest motion a command simulates from a duration it is given, s (one hour: 180,000
+#: periods; a session is minutes): ``validate-model`` and ``fivebar --paper-example``.
+MAX_MOTION_S = 3600.0

@@ -286,13 +286,14 @@ def _paper_example(out_dir: Path, geometry_path: Path | None, mass: float | None
                    duration_s: float, thigh_m: float | None, leg_m: float | None) -> None:
     from gonioflow.cli.files import refuse_file_as_folder
     from gonioflow.cli.fivebar_device import load_device, refusal
+    from gonioflow.robot import MAX_MOTION_S
     from gonioflow.sim.errors import SimInputError
     from gonioflow.sim.fivebar_model import paper_example
     from gonioflow.trajectories.fivebar import PAPER_LEG_M, PAPER_THIGH_M
 
-    if not (math.isfinite(duration_s) and duration_s > 0):
-        raise InputError("--duration-s", f"must be a finite duration above 0 s, not "
-                         f"{duration_s}")
+    if not (math.isfinite(duration_s) and 0 < duration_s <= MAX_MOTION_S):
+        raise InputError("--duration-s", f"must be a duration above 0 s and at most "
+                         f"{MAX_MOTION_S:g} s (an hour), not {duration_s:g}")
     refuse_file_as_folder(out_dir)
     model = load_device(geometry_path, thigh_m=thigh_m or PAPER_THIGH_M,
                         leg_m=leg_m or PAPER_LEG_M, subject_mass_kg=mass)

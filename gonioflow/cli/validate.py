@@ -9,8 +9,8 @@ import click
 
 from gonioflow.errors import InputError
 from gonioflow.jsonio import dumps
+from gonioflow.robot import MAX_MOTION_S as MAX_DURATION_S
 
-MAX_DURATION_S = 3600.0
 JOINT_NAMES = ("hip", "knee", "ankle")
 
 

@@ -174,8 +174,7 @@ def reference_stage(angles_csv: str, *, source: str, input_name: str | None = No
     ...
     gonioflow.pipeline.ReferenceRefusedError: a.csv: the knee strays 42.9 deg from its \
 demonstration (tolerance 5 deg): at --speed 6 it needs 31.3 rad/s^2 of it, its acceleration \
-limit is 6 rad/s^2; --speed 2.5 follows within 5 deg (--speed auto picks it), t = 0.480 s in \
-the angles
+limit is 6 rad/s^2; --speed 2.5 follows within 5 deg, t = 0.480 s in the angles
     >>> knee_only = "time_s,knee_flexion_deg\\n" + "\\n".join(r.split(",", 2)[0] + ","
     ...                                                      + r.split(",")[2] for r in rows)
     >>> reference_stage(knee_only, source="k.csv", posture="supine").sidecar["provenance"][
@@ -253,8 +252,10 @@ it, its velocity limit is 1.5 rad/s; --speed 0.78 follows within 5 deg (--speed 
                 "(raise the limits, or --max-deviation-deg)")
     if auto:  # cannot happen: auto takes the speed it found
         return head
+    # --speed auto plays it at up to 1: it picks the suggestion only when that is 1 or less
+    picks = " (--speed auto picks it)" if exc.suggested_speed <= 1.0 else ""
     return (head + f"; --speed {exc.suggested_speed:g} follows within "
-            f"{exc.max_deviation_deg:g} deg (--speed auto picks it)")
+            f"{exc.max_deviation_deg:g} deg{picks}")
 
 
 def reference_content(ref: Reference, suffix: str, *, limits: KinematicLimits | None = None,

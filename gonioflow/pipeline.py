@@ -334,6 +334,35 @@ def fivebar_stage(ref: Reference, geometry: Any, **margins: float) -> Any:
     return fb.solve_trajectory(ref.time_s, xe, ye, vx, vy, geometry, **margins)
 
 
+#: The command-line option of each subject parameter a plant model refuses.
+SUBJECT_OPTIONS = {"height_m": "--subject-height-m", "mass_kg": "--subject-mass-kg",
+                   "sex": "--sex", "foot_link_m": "--foot-link-m"}
+
+
+def _subject_refusal(text: str) -> InputError:
+    """A plant model's refusal of a subject, named by the option and in its words.
+
+    Examples
+    --------
+    >>> str(_subject_refusal("mass_kg must be finite and > 0 kg, got 0"))
+    '--subject-mass-kg: must be finite and > 0 kg, got 0'
+    >>> str(_subject_refusal("height_m = 0.5, mass_kg = 70 is not a person (at least 1 m)"))
+    '--subject-height-m: 0.5 m and 70 kg is not a person (at least 1 m)'
+    >>> str(_subject_refusal("mass_kg = 1000 is not a person's mass in kilograms"))
+    "--subject-mass-kg: 1000 is not a person's mass in kilograms"
+    """
+    import re
+
+    both = re.match(r"height_m = (\S+), mass_kg = (\S+) (.*)", text)
+    if both:
+        return InputError(SUBJECT_OPTIONS["height_m"],
+                          f"{both[1]} m and {both[2]} kg {both[3]}")
+    one = re.match(r"(\w+)(?: = | )(.*)", text)
+    if one and one[1] in SUBJECT_OPTIONS:
+        return InputError(SUBJECT_OPTIONS[one[1]], one[2])
+    return InputError(SUBJECT_OPTIONS["height_m"], text)
+
+
 def replay_models(settings: ReplaySettings) -> tuple[NukawaModel, ComputedTorqueController]:
     """The plant's model and the controller of a replay, or a refusal naming the option.
 
@@ -352,7 +381,7 @@ def replay_models(settings: ReplaySettings) -> tuple[NukawaModel, ComputedTorque
     try:
         plant = settings.plant_model()
     except SimInputError as exc:
-        raise InputError("--subject-height-m", str(exc)) from None
+        raise _subject_refusal(str(exc)) from None
     try:
         controller = settings.controller(plant)
     except SimInputError as exc:

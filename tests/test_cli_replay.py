@@ -197,6 +197,11 @@ def test_a_sidecar_without_limits_is_refused(ref_csv, tmp_path, capsys):
     (["--subject-height-m", "1.7"], "--subject-mass-kg"),
     (["--sex", "female"], "--sex"),
     (["--subject-height-m", "170", "--subject-mass-kg", "70"], "centimetres"),
+    # the option at fault named, in words (not the model's parameter mass_kg)
+    (["--subject-height-m", "1.7", "--subject-mass-kg", "0"],
+     "error: --subject-mass-kg: must be finite and > 0 kg, got 0"),
+    (["--subject-height-m", "1.7", "--subject-mass-kg", "1000"],
+     "error: --subject-mass-kg: 1000 is not a person's mass in kilograms"),
     (["--kp", "abc"], "--kp"),
     (["--foot-link-m", "0.3278"], "--foot-link-m"),
     (["--subject-height-m", "1.7", "--subject-mass-kg", "70", "--foot-link-m", "0"],

@@ -53,6 +53,12 @@ def test_axes_refuse_what_is_not_a_sweep():
     for bad in (("x",), (None,), ([1.7],)):  # a ValueError or TypeError before (internal error)
         with pytest.raises(SweepError, match="heights_m must be one or more finite values"):
             SweepAxes(heights_m=bad)
+    # a subject no case could be built for (centimetres, grams): refused before any runs
+    with pytest.raises(SweepError, match="17 is not a person's height in metres.*centimetres"):
+        SweepAxes(heights_m=(1.6, 17.0))
+    with pytest.raises(SweepError, match="5 is not a person's mass in kilograms"):
+        SweepAxes(masses_kg=(5.0, 60.0))
+    assert SweepAxes(heights_m=(0.5, 2.99), masses_kg=(10.0, 499.0)).heights_m == (0.5, 2.99)
 
 
 def test_cases_are_the_product_of_the_axes_in_a_fixed_order():

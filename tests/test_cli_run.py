@@ -51,6 +51,9 @@ def test_a_rom_violation_stops_at_the_reference_with_exit_2(session, tmp_path, c
     assert code == 2 and err.count("\n") == 1
     assert err.startswith("error: ") and "range-of-motion violation(s)" in err
     assert not out.exists()  # the outputs are a set: the angles are not left behind (issue 14)
+    # so the refusal names the recording, not the angles file that is not there
+    recording = str(session / "04_resisted_quadriceps_extension.txt")
+    assert err.startswith(f"error: {recording}: ") and "angles.csv" not in err
     assert "[3/4]" not in text and "[4/4]" not in text
 
 

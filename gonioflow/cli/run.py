@@ -110,7 +110,9 @@ def _stages(file: Path, cal_path: Path, posture: str | None, backrest_deg: float
     refuse_clobbering_sidecar(side)
     limits, rom_limits = read_limits(limits_path, source=str(angles_csv))
     try:
-        ref = reference_stage(angles.csv_text, source=str(angles_csv), input_name=angles_csv.name,
+        # a refusal names the recording: the angles it refers to are not kept (nothing is
+        # written when a stage refuses), and their times are the recording's
+        ref = reference_stage(angles.csv_text, source=str(file), input_name=angles_csv.name,
                               posture=posture, backrest_deg=backrest_deg, limits=limits,
                               rom_limits=rom_limits, rom_policy=rom_policy, speed=speed)
     except ReferenceRefusedError as exc:

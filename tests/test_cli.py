@@ -34,6 +34,19 @@ def test_version_and_help(capsys):
     assert code == 0 and "--allow-truncated" in out and "--json" in out
 
 
+def test_every_commands_help_reads_as_text(capsys):
+    """Each command's --help (and plant serve's): exit 0, and no escape left from a format
+    string ('%%': click prints help as written)."""
+    code, out, _ = run(["--help"], capsys)
+    commands = [[line.split()[0]] for line in out.split("Commands:")[1].splitlines()
+                if line.strip()]
+    assert len(commands) >= 14, commands
+    for command in [*commands, ["plant", "serve"]]:
+        code, text, err = run([*command, "--help"], capsys)
+        assert code == 0, (command, err)
+        assert "%%" not in text, command
+
+
 def test_console_script_runs_as_a_real_process(tmp_path):
     path = good_file(tmp_path)
     exe = [sys.executable, "-m", "gonioflow.cli"]

@@ -74,7 +74,7 @@ def replay_options(*, subject: bool = True, gains: bool = True, max_saturated: b
             click.option("--model-mass-error", type=float, default=d["model_mass_error"],
                          show_default=True,
                          help="The controller's model has every mass off by this fraction "
-                              "(0.2: 20 %% too heavy; -0.2: too light)."),
+                              "(0.2: 20 % too heavy; -0.2: too light)."),
             click.option("--kp", type=float, default=d["kp"], show_default=True,
                          help="Proportional gain, 1/s^2."),
             click.option("--td-s", type=float, default=d["td_s"], show_default=True,

@@ -269,8 +269,7 @@ KEY_LABELS = {
     "sha256": "SHA-256", "model_mass_error": "Model mass error (fraction)",
     "friction_compensation": "Friction compensation", "substeps_per_tick": "Substeps per tick",
     "rom_k_sd": "ROM tightened by (SD)", "gonioflow_version": "gonioflow version",
-    "kp": "Kp (1/s²)", "sidecar_sha256": "Sidecar SHA-256", "rom_policy": "ROM policy",
-    "rom_margin_deg": "ROM margin (deg)", "rom_check": "ROM check",
+    "kp": "Kp (1/s²)", "g_m_s2": "g (m/s²)", "kfr_nms_per_rad": "Kfr (N m s/rad)",
 }
 
 
@@ -283,7 +282,7 @@ def label(key: str, labels: dict[str, str] | None = None) -> str:
     Examples
     --------
     >>> label("normalized_ise_deg2"), label("backrest_deg"), label("plant.height_m")
-    ('Normalized ise (deg²)', 'Backrest (deg)', 'Plant › Height (m)')
+    ('Normalized ISE (deg²)', 'Backrest (deg)', 'Plant › Height (m)')
     >>> label("kp_per_s2"), label("kp_per_s2", {"kp_per_s2": "Kp"})
     ('Kp (1/s²)', 'Kp')
     """
@@ -299,8 +298,14 @@ def label(key: str, labels: dict[str, str] | None = None) -> str:
     return _words(key)
 
 
+#: Words of a key written as their abbreviation in a label.
+ABBREVIATIONS = {"rom": "ROM", "ise": "ISE", "iae": "IAE", "rms": "RMS", "tcp": "TCP",
+                 "sha256": "SHA-256", "csv": "CSV", "id": "ID"}
+
+
 def _words(key: str) -> str:
-    text = key.replace("_", " ").strip()
+    words = [ABBREVIATIONS.get(w, w) for w in key.replace("_", " ").split()]
+    text = " ".join(words)
     return text[:1].upper() + text[1:]
 
 

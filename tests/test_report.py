@@ -160,6 +160,9 @@ def test_report_reads_top_to_bottom(replayed):
     p99_us = scores["controller_time"]["p99_s"] * 1e6
     assert f"<td>Controller time per tick, p99 (µs)</td><td>{p99_us:.4g}</td>" in details
     assert "Kp (1/s²)" in details and "SHA-256" in details
+    # the plant model's constants in words and units, not the keys' pieces ('G m s2')
+    assert "<td>Model › Kfr (N m s/rad)</td>" in details and "<td>Model › g (m/s²)</td>" in details
+    assert "nms per" not in details and "G m s2" not in details and "Rom " not in details
     assert 'alt="angles"' in details  # the robot joint angles stay, folded
     for href in re.findall(r'<a href="([^"]+)"', page):
         assert (out / href).is_file(), href

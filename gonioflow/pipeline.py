@@ -505,7 +505,7 @@ def replay_stage(ref: Reference, settings: ReplaySettings, *, reference_info: di
     doc = score(result, position_limits_rad=limits)
     demand = torque_demand_nm(result, ref, controller) if result.saturated.any() else None
     doc["verdict"] = verdict(result, supervisor, controller=controller, plant=plant_model,
-                             tau_demand_nm=demand)
+                             tau_demand_nm=demand, backrest_deg=ref.backrest_deg)
     if result.abort is not None:  # the plant was lost: the record says so (replay.abort)
         from gonioflow.replay.abort import aborted_verdict
 

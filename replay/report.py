@@ -939,9 +939,9 @@ DIAGNOSIS_LABELS = {
     "reference_speed_max_deg_s": "Reference speed max (deg/s)",
     "expected_friction_lag_s": "Lag from the viscous friction alone (s)",
     "saturated_s_max": "Longest saturation (s)", "allowed_s": "Saturation allowed (s)",
-    "excess_pct": "Excess (% of the limit)", "rom_deg": "Range of motion (deg)",
+    "excess_pct": "Excess (% of the limit)", "rom_deg": "Range of motion, robot q (deg)",
     "reference_beyond": "The reference itself goes past it",
-    "worst_deg": "Worst angle (deg)", "margin_deg": "Margin allowed (deg)",
+    "worst_deg": "Worst angle, robot q (deg)", "margin_deg": "Margin allowed (deg)",
 }
 
 

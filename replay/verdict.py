@@ -138,7 +138,8 @@ def expected_friction_lag_s(plant: NukawaModel, kp, q_rad) -> list[float]:
 
 def verdict(result: ReplayResult, supervisor: Supervisor, *,
             controller: ComputedTorqueController | None = None,
-            plant: NukawaModel | None = None, tau_demand_nm=None) -> dict:
+            plant: NukawaModel | None = None, tau_demand_nm=None,
+            backrest_deg: float | None = None) -> dict:
     """The verdict of a replay (keys in the module docstring), JSON-ready.
 
     Parameters
@@ -156,6 +157,10 @@ def verdict(result: ReplayResult, supervisor: Supervisor, *,
     tau_demand_nm : array-like (K, 3), optional
         The law's unclipped torque per tick (default ``result.tau_requested`` when the result
         has it): how far over its limit a saturated motor was asked to go.
+    backrest_deg : float, optional
+        The reference's backrest: the range-of-motion advice then speaks in clinical angles
+        (hip flexion, knee flexion, ankle dorsiflexion), the robot's angle in brackets;
+        without it, in robot joint angles (``q1..q3``), named so.
 
     Examples
     --------
@@ -186,7 +191,7 @@ def verdict(result: ReplayResult, supervisor: Supervisor, *,
         elif v.kind == "saturation":
             d, a = _saturation(result, v, violations, tau_demand_nm)
         elif v.kind == "rom":
-            d, a = _rom(result, v, violations, supervisor)
+            d, a = _rom(result, v, violations, supervisor, backrest_deg)
         else:
             d, a = _deadline(v, violations)
         diagnosis.append(d)
@@ -281,7 +286,21 @@ def _saturation(result, v, violations, demand) -> tuple[dict, str]:
                "replay it slower (gonioflow reference --speed) or check the subject's mass")
 
 
-def _rom(result, v, violations, supervisor) -> tuple[dict, str]:
+#: The clinical angle of each robot joint, as the range-of-motion advice names it.
+CLINICAL_ANGLES = {"hip": "hip flexion", "knee": "knee flexion",
+                   "ankle": "ankle dorsiflexion"}
+
+
+def _clinical_deg(joint: str, robot_deg: float, backrest_deg: float) -> float:
+    """One robot joint angle (deg) as its clinical angle (the posture mapping)."""
+    from gonioflow.trajectories.posture import robot_to_anatomical_deg
+
+    q = [0.0, 0.0, 90.0]
+    q[JOINTS.index(joint)] = robot_deg
+    return float(robot_to_anatomical_deg(*q, backrest_deg=backrest_deg)[JOINTS.index(joint)])
+
+
+def _rom(result, v, violations, supervisor, backrest_deg=None) -> tuple[dict, str]:
     j = JOINTS.index(v.joint)
     vs = _of(violations, "rom", v.joint)
     far = max(vs, key=lambda x: abs(x.worst - x.limit))
@@ -293,9 +312,18 @@ def _rom(result, v, violations, supervisor) -> tuple[dict, str]:
     d = {"kind": "rom", "joint": v.joint, "worst_deg": far.worst, "limit_deg": far.limit,
          "excess_deg": abs(far.worst - far.limit), "rom_deg": [lo_d, hi_d],
          "margin_deg": supervisor.rom_margin_deg, "reference_beyond": ref_beyond} | _span(vs)
-    what = (f"the {v.joint} reaches {far.worst:.1f} deg, {d['excess_deg']:.1f} deg past its "
-            f"range of motion {lo_d:.1f}..{hi_d:.1f} deg plus the {supervisor.rom_margin_deg:g} "
-            f"deg margin, first at t = {vs[0].start_s:.2f} s")
+    q = f"q{j + 1}"
+    if backrest_deg is None:  # robot joint angles, named so
+        what = (f"the {v.joint} ({q}) reaches {far.worst:.1f} deg, {d['excess_deg']:.1f} deg "
+                f"past its range of motion {lo_d:.1f}..{hi_d:.1f} deg (robot {q}) plus the "
+                f"{supervisor.rom_margin_deg:g} deg margin, first at t = {vs[0].start_s:.2f} s")
+    else:  # clinical angles (the knee's sign flips: the robot's min is flexion's max)
+        worst = _clinical_deg(v.joint, far.worst, backrest_deg)
+        a, b = sorted(_clinical_deg(v.joint, x, backrest_deg) for x in (lo_d, hi_d))
+        what = (f"the {CLINICAL_ANGLES[v.joint]} reaches {worst:.1f} deg, "
+                f"{d['excess_deg']:.1f} deg past its range of motion {a:.1f}..{b:.1f} deg plus "
+                f"the {supervisor.rom_margin_deg:g} deg margin (robot {q} {far.worst:.1f} deg), "
+                f"first at t = {vs[0].start_s:.2f} s")
     if ref_beyond:
         return d, (what + ": the reference itself goes there (its sidecar's ROM report flags "
                    "it); rebuild it with --on-rom-violation clamp or scale before a patient "

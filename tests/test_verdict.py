@@ -124,7 +124,8 @@ def test_a_reference_past_the_range_of_motion_is_flagged_as_the_references():
     above, below = q_knee.max() - (-45.0), (-85.0) - q_knee.min()
     assert rom[0]["worst_deg"] == pytest.approx(q_knee.max() if above >= below else q_knee.min())
     assert rom[0]["excess_deg"] == pytest.approx(max(above, below))
-    assert "the reference itself goes there" in [a for a in v["advice"] if "knee reaches" in a][0]
+    text = [a for a in v["advice"] if "knee (q2) reaches" in a][0]  # no backrest: robot q
+    assert "the reference itself goes there" in text and "(robot q2) plus" in text
     ticks = [(x["start_tick"], x["end_tick"]) for x in v["violations"] if x["kind"] == "rom"]
     outside = (q_knee > -45.0) | (q_knee < -85.0)
     inside = np.zeros_like(outside)
@@ -199,3 +200,25 @@ def test_every_diagnosis_key_reads_as_words_in_the_report():
             unit = re.search(r"_(deg|s|nm|pct)$", key)
             if unit:  # the unit in words: deg, s, N m, %
                 assert {"deg": "deg", "s": "s)", "nm": "N m", "pct": "%"}[unit[1]] in name, key
+
+
+def test_the_range_of_motion_advice_speaks_in_clinical_angles_given_the_backrest():
+    """With the reference's backrest the advice names the clinical angle and Table 4-style
+    limits (knee flexion, its sign the robot's q2 flipped), the robot's angle in brackets."""
+    from gonioflow.trajectories.posture import robot_to_anatomical_deg
+
+    limits = ((-0.5, 0.5), (np.radians(-80.0), np.radians(-50.0)), (1.0, 2.2))
+    ref = _knee_wave(amplitude_deg=30.0, w_rad_s=1.0, limits=limits)  # q2 -90..-30 deg
+    done = replay_stage(ref, ReplaySettings(friction_compensation=True),
+                        reference_info={"file": "wave.csv"})
+    sup_v = done.verdict
+    rom = [d for d in sup_v["diagnosis"] if d["kind"] == "rom"][0]
+    # independent: the posture mapping by hand (knee flexion = -q2), at a 165 deg backrest
+    v = verdict(done.result, Supervisor(limits), controller=ComputedTorqueController(
+        NukawaModel.table1(), friction_compensation=True), backrest_deg=165.0)
+    text = [a for a in v["advice"] if "knee flexion reaches" in a][0]
+    worst = -rom["worst_deg"]
+    assert f"knee flexion reaches {worst:.1f} deg" in text
+    assert "range of motion 50.0..80.0 deg plus the 5 deg margin" in text
+    assert f"(robot q2 {rom['worst_deg']:.1f} deg)" in text
+    assert robot_to_anatomical_deg(0.0, rom["worst_deg"], 90.0, backrest_deg=165.0)[1] == worst

@@ -566,6 +566,77 @@ full turn: implausible
                              f"{math.degrees(amax[k]):.2f}] deg)")
 
 
+def check_reference_kinematics(ref: Reference, *, source: str, sidecar_source: str,
+                               csv: bool = True) -> None:
+    """The samples as ``gonioflow reference`` verified them, or a refusal.
+
+    Within the sidecar's kinematic limits, and on to the end of its return to rest: a
+    reference edited or cut after it was built and verified is refused: a sample that
+    makes a joint's velocity, acceleration or jerk (finite differences, as the builder
+    checks them) exceed the sidecar's ``limits.<joint>``, or samples that end before the
+    sidecar's ``phases_s.return`` does. A sidecar without those keys (not written by
+    ``gonioflow reference``) is not checked for them.
+
+    Raises
+    ------
+    InputError
+        Naming the joint, the quantity against its limit and the sample (its line in a CSV,
+        its row otherwise), or the time the samples end.
+
+    Examples
+    --------
+    >>> ref = _example_reference()
+    >>> check_reference_kinematics(ref, source="r.csv", sidecar_source="r.json")
+    >>> ref.q_rad[40, 1] += 0.2                      # an edit: a 0.2 rad step in one sample
+    >>> check_reference_kinematics(ref, source="r.csv", sidecar_source="r.json")
+    Traceback (most recent call last):
+    ...
+    gonioflow.errors.InputError: r.csv: q2's velocity reaches 10.5 rad/s, over the 1.5 rad/s \
+its sidecar's limits allow: changed since gonioflow reference verified it? (build it again), \
+line 42
+    """
+    from gonioflow.joints import JOINTS
+    from gonioflow.trajectories.jerk_limited import verify_limits
+    from gonioflow.trajectories.limits import KEYS, KinematicLimits
+
+    side = ref.sidecar
+    limits = side.get("limits") if isinstance(side.get("limits"), dict) else {}
+    if all(isinstance(limits.get(j), dict) for j in JOINTS):
+        try:
+            values = {key: np.array([float(limits[j][key]) for j in JOINTS]) for key in KEYS}
+        except (KeyError, TypeError, ValueError):
+            raise InputError(sidecar_source, f"limits.<joint> must give {', '.join(KEYS)} "
+                             "as numbers") from None
+        if not all(np.all(np.isfinite(v) & (v > 0)) for v in values.values()):
+            raise InputError(sidecar_source, "limits.<joint>: every kinematic limit must be "
+                             "finite and above 0")
+        report = verify_limits(ref.q_rad, dt_s=ref.dt_s, limits=KinematicLimits(**values))
+        if not report["ok"]:
+            words = {"velocity_rad_s": ("velocity", "rad/s", 1),
+                     "acceleration_rad_s2": ("acceleration", "rad/s^2", 2),
+                     "jerk_rad_s3": ("jerk", "rad/s^3", 3)}
+            # the first sample that breaks a limit: a difference's last sample, the
+            # velocity named first when one sample breaks several
+            sample, order, k, key = min(
+                (int(round(r["first_exceeded_s"] / ref.dt_s)) + words[key][2], words[key][2],
+                 k, key) for k in range(3) for key, r in report[f"q{k + 1}"].items()
+                if r["first_exceeded_s"] is not None)
+            what, unit, _ = words[key]
+            r = report[f"q{k + 1}"][key]
+            raise InputError(source, f"q{k + 1}'s {what} reaches {r['max']:.3g} {unit}, over "
+                             f"the {r['limit']:g} {unit} its sidecar's limits allow: changed "
+                             "since gonioflow reference verified it? (build it again)",
+                             f"line {sample + 2}" if csv else f"row {sample + 1}")
+    phases = side.get("phases_s")
+    if isinstance(phases, dict) and isinstance(phases.get("return"), list | tuple):
+        end = float(phases["return"][1])
+        last = float(ref.time_s[-1] - ref.time_s[0])
+        if last < end - 0.5 * ref.dt_s:
+            raise InputError(source, f"its samples end at {last:.2f} s, before its return to "
+                             f"rest ends at {end:.2f} s (the sidecar's phases_s): cut short "
+                             "since gonioflow reference wrote it? (build it again)")
+
+
 def parse_reference(csv_text: str, sidecar_json: str | None, *, source: str,
                     sidecar_source: str, dt_s: float | None = None) -> Reference:
     """A Reference CSV and its sidecar read back as a :class:`Reference`, checked.

@@ -177,6 +177,35 @@ def test_bad_csvs_are_refused(ref_csv, tmp_path, capsys):
     assert "0.02 s apart" in _refused(["replay", str(fast), "-o", str(out)], out, capsys)
 
 
+def test_a_reference_edited_or_cut_since_it_was_verified_is_refused(ref_csv, tmp_path, capsys):
+    """One sample of the knee moved by 0.3 rad (a hand edit) or the file cut mid-exercise:
+    refused (replay and fivebar read it alike), the edited sample's line and the limit named;
+    the file as written replays."""
+    frame = pd.read_csv(ref_csv)
+    out = tmp_path / "o"
+    row = 100
+    spiked = frame.copy()
+    spiked.loc[row, "q2_rad"] += 0.3
+    path = _copy(ref_csv, tmp_path, spiked.to_csv(index=False, float_format="%.17g"))
+    # independent: the fastest step into or out of the edited sample, from the file's numbers
+    q2 = spiked["q2_rad"].to_numpy()
+    v = max(abs(q2[row] - q2[row - 1]), abs(q2[row + 1] - q2[row])) / 0.02
+    for command in (["replay", str(path), "-o", str(out)],
+                    ["fivebar", str(path), "-o", str(out / "f.csv")]):
+        line = _refused(command, out, capsys)
+        assert f"q2's velocity reaches {v:.3g} rad/s, over the 1.5 rad/s" in line, line
+        assert line.endswith(f"(build it again), line {row + 2}"), line
+    cut = _copy(ref_csv, tmp_path, frame.iloc[:200].to_csv(index=False, float_format="%.17g"))
+    end = json.loads(ref_csv.with_suffix(".json").read_text())["phases_s"]["return"][1]
+    line = _refused(["replay", str(cut), "-o", str(out)], out, capsys)
+    assert f"its samples end at {frame['time_s'][199]:.2f} s, before its return to rest ends " \
+           f"at {end:.2f} s" in line, line
+    whole = _copy(ref_csv, tmp_path, ref_csv.read_text())
+    code, _, err = run(["replay", str(whole), "-o", str(tmp_path / "ok"),
+                        "--friction-compensation"], capsys)
+    assert code == 0, err
+
+
 def test_a_sidecar_without_limits_is_refused(ref_csv, tmp_path, capsys):
     path = _copy(ref_csv, tmp_path, ref_csv.read_text())
     side = json.loads((tmp_path / "r.json").read_text())

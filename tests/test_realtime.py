@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 
 import numpy as np
 import pytest
@@ -188,7 +187,14 @@ def short_ref(ref_csv, tmp_path_factory):  # noqa: F811
     lines = full.read_text().splitlines()
     out = d / "ref.csv"
     out.write_text("\n".join(lines[:52]) + "\n")
-    shutil.copy(full.with_suffix(".json"), d / "ref.json")
+    # its sidecar says it so: a replay refuses samples that end before the sidecar's return
+    # phase (a reference cut short by accident)
+    side = json.loads(full.with_suffix(".json").read_text())
+    end = float(lines[51].split(",")[0])
+    side["phases_s"] = {"approach": [0.0, min(side["phases_s"]["approach"][1], end)],
+                        "follow": [min(side["phases_s"]["approach"][1], end), end],
+                        "return": [end, end]}
+    (d / "ref.json").write_text(json.dumps(side))
     return out
 
 

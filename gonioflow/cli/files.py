@@ -110,6 +110,7 @@ def read_reference(path: Path, *, dt_s: float | None = None, name: Path | None =
     """
     from gonioflow.reference_io import (
         FORMATS,
+        check_reference_kinematics,
         check_reference_rom,
         parse_reference_file,
         sidecar_path,
@@ -128,6 +129,8 @@ def read_reference(path: Path, *, dt_s: float | None = None, name: Path | None =
                                source=str(shown), sidecar_source=str(shown_side), dt_s=dt_s)
     check_reference_rom(ref, source=str(shown), sidecar_source=str(shown_side),
                         patient_rom=_patient_rom(ref.sidecar, side, str(shown_side)))
+    check_reference_kinematics(ref, source=str(shown), sidecar_source=str(shown_side),
+                               csv=suffix == ".csv")
     facts = {"file": str(shown), "sha256": hashlib.sha256(data).hexdigest(),
              "sidecar": str(shown_side),
              "sidecar_sha256": hashlib.sha256(side_data or b"").hexdigest()}

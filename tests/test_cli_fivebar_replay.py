@@ -62,6 +62,19 @@ def test_heel_slide_replays_safely_and_tracks(heel_ref, tmp_path, capsys):
     assert doc["device"] == "fivebar" and doc["completed"] is True
     assert doc["model"]["friction_nms_rad"] == [0.0, 0.0]  # the shipped TOML's: stated
     assert "verdict: safe" in text
+    # the shipped geometry has no torque limits: the verdict says so, not "no saturation"
+    assert "no torque limit to check" in v["summary"] and "saturation" not in v["summary"]
+    assert "--friction-compensation adds nothing" not in text
+    code, text, err = run(["replay", str(heel_ref), "--device", "fivebar", "-o",
+                           str(tmp_path / "fc"), "--friction-compensation"], capsys)
+    assert code == 0 and "note: --friction-compensation adds nothing here: the device's " \
+        "friction is 0" in text
+    geo = tmp_path / "limited.toml"  # limits it never reaches: then "no saturation" is said
+    geo.write_text(SHIPPED.replace("torque_limits_nm = [inf, inf]",
+                                   "torque_limits_nm = [1000.0, 1000.0]"))
+    code, text, err = run(["replay", str(heel_ref), "--device", "fivebar", "--geometry",
+                           str(geo), "-o", str(tmp_path / "lim")], capsys)
+    assert code == 0 and "margins kept, no saturation over 0.2 s" in text, err
     ref = pd.read_csv(heel_ref)
     trace = pd.read_csv(out / "trace.csv")
     assert len(trace) == len(ref) - 1
@@ -98,6 +111,7 @@ def test_the_replay_is_the_law_on_the_plant_with_the_toml_friction(heel_ref, tmp
     code, _, err = run(["replay", str(heel_ref), "--device", "fivebar", "--geometry", str(geo),
                         "--friction-compensation", "--kp", "100", "-o", str(out)], capsys)
     assert code == 0, err
+    assert "adds nothing" not in _  # friction there: compensated
     trace = pd.read_csv(out / "trace.csv")
     model = FiveBarModel.table2(0.458, 0.386, 70.0, friction_nms_rad=(1.5, 0.5))
     # the reference's accelerations on the device, from the Reference CSV's own columns

@@ -210,9 +210,11 @@ def supervise_run(result: FiveBarReplay, *, backrest_deg: float, tolerance_deg: 
               else "not_safe" if violations else "safe")
     kinds = sorted({v["kind"] for v in violations})
     if status == "safe":
+        torque = (f"no saturation over {max_saturated_s:g} s" if any(
+            math.isfinite(x) for x in limits) else "no torque limit to check (the geometry's "
+            "[dynamics] torque_limits_nm gives none)")
         summary = (f"safe: {t[-1]:.2f} s replayed on the five-bar device; hip and knee within "
-                   f"{tolerance_deg:g} deg, margins kept, no saturation over "
-                   f"{max_saturated_s:g} s")
+                   f"{tolerance_deg:g} deg, margins kept, {torque}")
     else:
         first = violations[0]
         summary = (f"aborted at t = {t[-1]:.3f} s: {result.stop_reason}" if status == "aborted"
@@ -403,6 +405,9 @@ def replay_fivebar_command(reference_csv: Path, out_dir: Path, settings: ReplayS
         refuse_overwriting_input(out_dir / name, *inputs)
 
     model = load_device(geometry_path, subject_mass_kg=settings.mass_kg, sex=settings.sex)
+    if settings.friction_compensation and not any(model.friction_nms_rad):
+        click.echo("note: --friction-compensation adds nothing here: the device's friction is "
+                   "0 (the geometry's [dynamics] friction_nms_rad)")
     ref, facts = read_reference(reference_csv, dt_s=settings.ts_s)
     q, dq, ddq = reference_on_device(model, ref, source=src)
     controller_model = controller_model_for(model, settings.model_mass_error)

@@ -259,3 +259,17 @@ def test_mass_error_of_the_controller_leaves_a_larger_error(heel_ref, tmp_path, 
     sa = json.loads((a / "scores.json").read_text())["scores"]
     sb = json.loads((b / "scores.json").read_text())["scores"]
     assert sb["ise_knee_deg2"] > sa["ise_knee_deg2"] and math.isfinite(sb["ise_knee_deg2"])
+
+
+def test_the_devices_subject_is_its_mass_alone(heel_ref, tmp_path, capsys):
+    """--device fivebar: the leg's lengths are the geometry's, so --subject-mass-kg alone
+    sets the subject (De Leva's shares of it); the Nukawa replay still needs the height."""
+    code, _, err = run(["replay", str(heel_ref), "--device", "fivebar", "-o",
+                        str(tmp_path / "m80"), "--subject-mass-kg", "80"], capsys)
+    assert code == 0, err
+    model = json.loads((tmp_path / "m80" / "scores.json").read_text())["model"]
+    # independent: De Leva's average thigh and shank shares (14.47 %, 4.57 %) of 80 kg
+    assert model["segment_masses_kg"] == pytest.approx([0.1447 * 80, 0.0457 * 80])
+    code, _, err = run(["replay", str(heel_ref), "-o", str(tmp_path / "n"),
+                        "--subject-mass-kg", "80"], capsys)
+    assert code == 2 and "give both --subject-height-m and --subject-mass-kg" in err

@@ -115,7 +115,10 @@ def replay_options(*, subject: bool = True, gains: bool = True, max_saturated: b
         @functools.wraps(func)
         def command(*args, **kwargs):
             given = {name: kwargs.pop(name) for name in names}
-            return func(*args, replay_settings=_settings(given, subject=subject), **kwargs)
+            # the five-bar device's subject is its geometry's leg: the mass alone is enough
+            mass_alone = kwargs.get("device") == "fivebar"
+            return func(*args, replay_settings=_settings(given, subject=subject,
+                                                         mass_alone=mass_alone), **kwargs)
 
         for option in reversed(options):
             command = option(command)
@@ -124,8 +127,12 @@ def replay_options(*, subject: bool = True, gains: bool = True, max_saturated: b
     return decorate
 
 
-def _settings(given: dict, *, subject: bool) -> ReplaySettings:
-    """The options' values checked (one-line refusals naming the option) as settings."""
+def _settings(given: dict, *, subject: bool, mass_alone: bool = False) -> ReplaySettings:
+    """The options' values checked (one-line refusals naming the option) as settings.
+
+    ``mass_alone``: a subject may be its mass alone (``--device fivebar``: the leg's lengths
+    are the geometry's).
+    """
     v = DEFAULTS | given
     if "kp" in given:
         finite("--kp", v["kp"], low=0.0)
@@ -140,10 +147,10 @@ def _settings(given: dict, *, subject: bool) -> ReplaySettings:
                              f"{MAX_MODEL_MASS_ERROR:g}, got {v['model_mass_error']:g}")
     height, mass = given.get("subject_height_m"), given.get("subject_mass_kg")
     if subject:
-        if (height is None) != (mass is None):
+        if (height is None) != (mass is None) and not (mass_alone and height is None):
             raise InputError("--subject-height-m", "give both --subject-height-m and "
                              "--subject-mass-kg, or neither (Table 1's subject)")
-        if given.get("sex") is not None and height is None:
+        if given.get("sex") is not None and height is None and not (mass_alone and mass):
             raise InputError("--sex", "applies to a subject: give --subject-height-m and "
                              "--subject-mass-kg too")
         if v["foot_link_m"] is not None:

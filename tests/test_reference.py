@@ -140,11 +140,21 @@ def test_tight_limits_bite_and_the_deviation_is_reported():
     assert hip["max_deg"] > 1.0 and hip["spans_beyond_threshold"]
 
 
+def test_a_speed_that_leaves_too_few_samples_to_smooth_names_the_speed():
+    t, a = _angles_50hz(EXERCISES[0])
+    with pytest.raises(ReferenceBuildError, match=r"cannot smooth the angles \(at --speed 20 "
+                       r"the exercise lasts 0\.\d\d s: a slower --speed\): recording too short"):
+        build_reference(t[:500], a[:500], posture="supine", speed=20.0)
+
+
 def test_start_pose_and_refusals():
     t, a = _angles_50hz(EXERCISES[0])
     ref = build_reference(t, a, posture="supine", start_pose_deg=(10.0, 5.0, 0.0))
     np.testing.assert_allclose(np.degrees(ref.q_rad[0]), [10.0, -5.0, 90.0], atol=1e-9)
-    with pytest.raises(ReferenceBuildError, match="rest pose .* outside the range of motion"):
+    # the pose the user gave, and the joint outside Table 4's range (hip -22..122 deg) named
+    with pytest.raises(ReferenceBuildError, match=r"the --start-pose \(hip 130\.0, .* outside "
+                       r"the range of motion \(hip 130\.0 deg not in -22\.0\.\.122\.0\): give "
+                       r"a --start-pose inside it"):
         build_reference(t, a, posture="supine", start_pose_deg=(130.0, 0.0, 0.0))
     with pytest.raises(ReferenceBuildError, match="not evenly spaced") as exc:
         tt = t.copy()

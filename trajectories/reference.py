@@ -476,7 +476,9 @@ def _build_at(t: np.ndarray, a: np.ndarray, speed: float, *, posture: str | None
         try:
             a50 = lowpass(a50, fs_hz=rate_hz, cutoff_hz=smooth_cutoff_hz)
         except FilterInputError as exc:
-            raise ReferenceBuildError(f"cannot smooth the angles: {exc}") from None
+            at = (f" (at --speed {speed:g} the exercise lasts {a50.shape[0] / rate_hz:.2f} s: "
+                  "a slower --speed)" if speed > 1.0 else "")
+            raise ReferenceBuildError(f"cannot smooth the angles{at}: {exc}") from None
 
     demonstrated = a50
     q_min, q_max = robot_position_limits_rad(rom_limits, backrest_deg=backrest)
@@ -489,9 +491,19 @@ def _build_at(t: np.ndarray, a: np.ndarray, speed: float, *, posture: str | None
     rest = np.radians(rest_deg)
     if np.any(rest < q_min - POSITION_TOL_RAD) or np.any(rest > q_max + POSITION_TOL_RAD):
         anat = robot_to_anatomical_deg(*rest_deg, backrest_deg=backrest)
-        raise ReferenceBuildError(f"the rest pose (hip {anat[0]:.1f}, knee {anat[1]:.1f}, ankle "
-                                  f"{anat[2]:.1f} deg) is outside the range of motion: give "
-                                  "--start-pose")
+        lo, hi = (robot_to_anatomical_deg(*np.degrees(x), backrest_deg=backrest)
+                  for x in (q_min, q_max))
+        outside = [f"{name} {anat[k]:.1f} deg not in {min(lo[k], hi[k]):.1f}.."
+                   f"{max(lo[k], hi[k]):.1f}" for k, name in enumerate(("hip", "knee", "ankle"))
+                   if rest[k] < q_min[k] - POSITION_TOL_RAD
+                   or rest[k] > q_max[k] + POSITION_TOL_RAD]
+        which = ("the --start-pose" if start_pose_deg is not None
+                 else f"the {posture or 'supine'} posture's rest pose")
+        fix = ("give a --start-pose inside it" if start_pose_deg is not None
+               else "give --start-pose HIP,KNEE,ANKLE inside it")
+        raise ReferenceBuildError(f"{which} (hip {anat[0]:.1f}, knee {anat[1]:.1f}, ankle "
+                                  f"{anat[2]:.1f} deg) is outside the range of motion "
+                                  f"({'; '.join(outside)}): {fix}")
 
     dt = 1.0 / rate_hz
     # Clamp and scale aim inside the limits by a margin, widened until following the result

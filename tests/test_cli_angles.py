@@ -48,11 +48,14 @@ def test_angles_csv_plot_and_suggestions(session, tmp_path, capsys):
 
 @pytest.mark.parametrize("extra, what", [
     (["--cutoff-hz", "30"], "below the output's Nyquist"),
-    (["--cutoff-hz", "0"], "must be above 0"),
-    (["--output-rate-hz", "0"], "--output-rate-hz must be a finite number > 0"),
-    (["--output-rate-hz", "nan"], "--output-rate-hz must be a finite number > 0"),
+    (["--cutoff-hz", "0"], "error: --cutoff-hz: must be a finite number > 0, got 0"),
+    (["--cutoff-hz", "-1"], "error: --cutoff-hz: must be a finite number > 0, got -1"),
+    (["--output-rate-hz", "0"], "error: --output-rate-hz: must be a finite number > 0, got 0"),
+    (["--output-rate-hz", "nan"], "--output-rate-hz: must be a finite number > 0"),
     (["--output-rate-hz", "2000"], "no upsampling"),
-    (["--max-gap-ms", "nan"], "--max-gap-ms a finite number"),
+    (["--max-gap-ms", "nan"], "error: --max-gap-ms: must be a finite number >= 0, got nan"),
+    (["--max-gap-ms", "-1"], "error: --max-gap-ms: must be a finite number >= 0, got -1"),
+    (["--order", "0"], "error: --order: must be a finite number >= 1, got 0"),
 ])
 def test_bad_settings_are_refused(session, tmp_path, capsys, extra, what):
     root, _ = session

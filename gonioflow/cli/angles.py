@@ -77,12 +77,12 @@ def angles(file: Path, cal_path: Path, output: Path | None, side: str | None, cu
     reps_path = output.with_suffix(".reps.csv") if with_repetitions else None
     if plot_path is not None and plot_path.suffix.lower() != ".png":
         raise InputError(str(plot_path), "the plot must be a .png file")
-    import math
+    from gonioflow.cli.replay_options import finite
 
-    if not (math.isfinite(output_rate_hz) and output_rate_hz > 0) or order < 1 or not (
-            math.isfinite(max_gap_ms) and max_gap_ms >= 0) or not math.isfinite(cutoff_hz):
-        raise InputError(str(file), "--output-rate-hz must be a finite number > 0, --order >= "
-                         "1, --max-gap-ms a finite number >= 0, --cutoff-hz finite")
+    finite("--cutoff-hz", cutoff_hz, low=0.0)  # each named on its own
+    finite("--order", order, low=1, strict=False)
+    finite("--output-rate-hz", output_rate_hz, low=0.0)
+    finite("--max-gap-ms", max_gap_ms, low=0.0, strict=False)
     if output is not None and plot_path is not None and resolved(output) == resolved(plot_path):
         raise InputError(str(output), "-o and --plot name the same file")
     if reps_path is not None and plot_path is not None and reps_path.resolve() == \

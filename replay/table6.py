@@ -214,9 +214,14 @@ def scores_problem(scores: object) -> tuple[str, str] | None:
     ('has no duration_s (a number, s)', 'key duration_s')
     >>> scores_problem([1, 2])
     ('is not a replay scores object (a JSON object)', 'top level')
+    >>> scores_problem({"device": "fivebar", "completed": True})[1]
+    'key device'
     """
     if not isinstance(scores, Mapping):
         return "is not a replay scores object (a JSON object)", "top level"
+    if scores.get("device") == "fivebar":
+        return ("is a replay on the five-bar knee device: Table 6 puts the Nukawa robot's "
+                "replays beside the paper's (replay without --device fivebar)"), "key device"
     if not isinstance(scores.get("completed"), bool):
         return "has no completed (true or false)", "key completed"
     if not _is_number(scores.get("duration_s")):

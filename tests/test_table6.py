@@ -438,6 +438,9 @@ def test_command_refusals(replays, tmp_path, capsys):
          "joints.knee.torque_max_nm must be a finite number, got None, "
          "key joints.knee.torque_max_nm"),
         (lambda d: d.pop("completed"), "has no completed (true or false), key completed"),
+        (lambda d: d.update(device="fivebar"),
+         "is a replay on the five-bar knee device: Table 6 puts the Nukawa robot's replays "
+         "beside the paper's (replay without --device fivebar), key device"),
         (lambda d: d["inputs"]["reference"].update(backrest_deg=None),
          "inputs.reference.backrest_deg must be a number in 0..180 deg, not None"),
         (lambda d: d.pop("inputs"), "has no inputs.reference"),

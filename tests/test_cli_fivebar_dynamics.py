@@ -202,6 +202,10 @@ def test_dynamics_refusals(dirs, capsys):
     assert_refused(["fivebar", "--paper-example"], capsys, out, "give -o DIR")
     assert_refused(["fivebar", "--paper-example", "--duration-s", "-1", "-o", str(out / "e")],
                    capsys, out, "--duration-s")
+    # a subject the Nukawa plant would refuse: a million kilograms (tau1 528,021 N m before)
+    assert_refused(["fivebar", "--paper-example", "--subject-mass-kg", "1e6", "-o",
+                    str(out / "e")], capsys, out,
+                   "--subject-mass-kg: 1e+06 is not a person's mass in kilograms")
     # a million seconds (50 million rows): refused before any memory is taken, not killed
     assert_refused(["fivebar", "--paper-example", "--duration-s", "1e6", "-o", str(out / "e")],
                    capsys, out, "--duration-s: must be a duration above 0 s and at most 3600 s")

@@ -284,13 +284,16 @@ def test_cli_refusals_are_one_line(heel_ref, tmp_path, capsys):  # noqa: F811
         assert code == 2, (text, err)
         assert err.startswith("error: ") and err.count("\n") == 1 and words in err, err
         assert not out.exists()
-    # a device the protocol cannot carry: a thigh of 362 kg (14.47 % of 2500 kg)
+    # a device the protocol cannot carry: a 400 kg first link (the geometry's; a subject's
+    # mass past 500 kg is refused before, as not a person's)
+    heavy = tmp_path / "heavy.toml"
+    heavy.write_text(SHIPPED.replace("# link_masses_kg = [0.06877, 0.05575, 0.06877, 0.04765]",
+                                     "link_masses_kg = [400.0, 0.05575, 0.06877, 0.04765]"))
     with server(max_sessions=1) as (host, port2):
-        code, text, err = run(["replay", str(heel_ref), "--device", "fivebar",
-                               "--subject-height-m", "1.7", "--subject-mass-kg", "2500",
-                               "--plant",
+        code, text, err = run(["replay", str(heel_ref), "--device", "fivebar", "--geometry",
+                               str(heavy), "--plant",
                                f"tcp://{host}:{port2}", "-o", str(out)], capsys)
         assert code == 2, (text, err)
         assert err.startswith("error: --plant: ") and err.count("\n") == 1, err
-        assert "segment mass 361.75 kg outside [0, 300] kg" in err and not out.exists()
+        assert "link mass 400 kg outside [0, 300] kg" in err and not out.exists()
         assert _hello_answer(host, port2, HELLO).name == "HELLO_OK"  # it served nobody yet

@@ -89,14 +89,21 @@ def test_export_csv_and_parquet(tmp_path, capsys):
     df = pd.read_csv(tmp_path / "out.csv")
     assert list(df.columns) == ["time_s", "AA.knee_counts", "AA.hip_counts", "AA.DI"]
     assert df["AA.knee_counts"].tolist() == [30000 + i for i in range(10)]
-    code, _, _ = run(["ingest", str(path), "-o", str(tmp_path / "out.parquet"), "--units", "deg"],
-                     capsys)
-    assert code == 0
+    code, _, err = run(["ingest", str(path), "-o", str(tmp_path / "out.parquet"), "--units",
+                        "deg"], capsys)
+    assert code == 0 and "no GONIO channel" not in err
     pq = pd.read_parquet(tmp_path / "out.parquet")
     # degrees through the datasheet formula, computed here independently
     expected = (3 / 65535 * np.arange(30000, 30010) - 1.5) / (1.5 * 606e-5)
     np.testing.assert_allclose(pq["AA.knee_deg"], expected)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv", "out.parquet", "rec.txt"]
+    # a recording without a goniometer: --units deg converts nothing, and says so
+    raw = tmp_path / "raw.txt"
+    raw.write_bytes(path.read_bytes().replace(b'"GONIO"', b'"RAW"'))
+    code, _, err = run(["ingest", str(raw), "-o", str(tmp_path / "raw.csv"), "--units", "deg"],
+                       capsys)
+    assert code == 0 and f"note: {raw} has no GONIO channel" in err
+    assert "AA.knee_counts" in pd.read_csv(tmp_path / "raw.csv").columns
 
 
 def test_file_type_is_judged_by_content(tmp_path, capsys):

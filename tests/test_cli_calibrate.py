@@ -127,3 +127,21 @@ def test_wizard_offers_the_protocols_answers(session, tmp_path):
     for joint in ("hip", "knee", "ankle"):
         assert cal["joints"][joint]["gain_counts_per_deg"] == pytest.approx(
             truth["joints"][joint]["gain_counts_per_deg"], rel=0.005)
+
+
+def test_a_wizard_without_answers_is_a_refusal_not_a_ctrl_c(session, tmp_path):
+    """No --protocol and standard input closed (a script): exit 2 with what to do, not the
+    'aborted' of a Ctrl-C (130); nothing written."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "c.json"
+    done = subprocess.run([sys.executable, "-m", "gonioflow.cli", "calibrate",
+                           str(session / "calibration.txt"), "-o", str(out)],
+                          stdin=subprocess.DEVNULL, capture_output=True, text=True)
+    assert done.returncode == 2, done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert last == (f"error: {session / 'calibration.txt'}: the wizard's questions got no "
+                    "answer (standard input ended): give --protocol P.toml, or run it in a "
+                    "terminal")
+    assert not out.exists()

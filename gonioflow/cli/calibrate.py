@@ -11,6 +11,7 @@ shows the fit and its quality, warns where it should, and asks before saving.
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import click
@@ -72,8 +73,15 @@ def calibrate(file: Path, protocol_path: Path | None, output: Path, save_protoco
     if protocol_path is not None:
         protocol = parse_protocol(read_input_text(protocol_path), source=str(protocol_path))
     if protocol_path is None or wizard:
-        protocol = _wizard(rec, window_s=window_s,
-                           defaults=protocol if protocol_path is not None else None)
+        try:
+            protocol = _wizard(rec, window_s=window_s,
+                               defaults=protocol if protocol_path is not None else None)
+        except click.exceptions.Abort:
+            if sys.stdin is not None and sys.stdin.isatty():
+                raise  # Ctrl-C at a question: aborted (exit 130)
+            # no terminal: the answers ran out (a script, stdin closed): a refusal, not a ^C
+            raise InputError(str(file), "the wizard's questions got no answer (standard input "
+                             "ended): give --protocol P.toml, or run it in a terminal") from None
     cal = calibrate_recording(rec, protocol, sha256=rec.sha256, window_s=window_s,
                               max_motion_deg=max_motion_deg)
     click.echo(format_fit(cal))

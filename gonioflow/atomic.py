@@ -61,7 +61,7 @@ def atomic_path(target: str | Path, *, directory: bool = False) -> Iterator[Path
             os.close(fd)
             tmp = Path(name)
     except OSError as exc:
-        raise InputError(str(target), f"cannot be written ({exc.strerror or exc})") from None
+        raise InputError(str(target), _cannot(exc, target)) from None
     try:
         yield tmp
         # mkstemp makes the file private (0600); give it the mode any new file gets here
@@ -186,7 +186,7 @@ class OutputSet:
                                                  dir=self.root))
         except OSError as exc:
             self._remove_made()
-            raise InputError(str(self.root), _cannot(exc)) from None
+            raise InputError(str(self.root), _cannot(exc, self.root / "_")) from None
         return self
 
     def abandon(self) -> None:
@@ -217,7 +217,7 @@ class OutputSet:
             if directory:
                 staged.mkdir(exist_ok=True)
         except OSError as exc:
-            raise InputError(str(target), _cannot(exc)) from None
+            raise InputError(str(target), _cannot(exc, target)) from None
         self._targets.setdefault(target, staged)
         return staged
 
@@ -379,5 +379,12 @@ def _linked(target: Path, backup: Path) -> bool:
     return True
 
 
-def _cannot(exc: OSError) -> str:
+def _cannot(exc: OSError, target: Path | None = None) -> str:
+    """Why ``target`` cannot be written, in words: a file where a folder should be named."""
+    if target is not None:
+        for parent in Path(target).absolute().parents:
+            if parent.exists():
+                if not parent.is_dir():
+                    return f"cannot be written: {parent} is a file, not a folder"
+                break
     return f"cannot be written ({exc.strerror or exc})"

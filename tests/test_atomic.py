@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import os
+import re
 
 import pytest
+from helpers import SESSION
 
 from gonioflow.atomic import atomic_path, write_bytes_atomic
 
@@ -126,3 +128,26 @@ def test_input_error_pickles_with_its_three_parts():
         back = pickle.loads(pickle.dumps(err))
         assert (back.file, back.what, back.where, str(back)) == (
             err.file, err.what, err.where, str(err))
+
+
+def test_a_file_where_a_folder_should_be_is_named(tmp_path, capsys):
+    """An output below a path that is a file: the file named, in words, by every writer (one
+    file, an output set, a command); nothing written, the file untouched."""
+    from helpers import run_cli
+
+    from gonioflow.atomic import OutputSet, write_text_atomic
+    from gonioflow.errors import InputError
+
+    blocker = tmp_path / "results.csv"
+    blocker.write_text("mine\n")
+    why = f"cannot be written: {blocker} is a file, not a folder"
+    with pytest.raises(InputError, match=re.escape(why)):
+        write_text_atomic(blocker / "a" / "x.csv", "x")
+    with pytest.raises(InputError, match=re.escape(why)):
+        with OutputSet(blocker / "run") as outs:
+            outs.write_text(blocker / "run" / "x.csv", "x")
+    rec = tmp_path / "rec.txt"
+    rec.write_bytes((SESSION / "06_heel_slide.txt").read_bytes())
+    code, _, err = run_cli(["ingest", str(rec), "-o", str(blocker / "x.csv")], capsys)
+    assert code == 2 and err == f"error: {blocker / 'x.csv'}: {why}\n"
+    assert blocker.read_text() == "mine\n"

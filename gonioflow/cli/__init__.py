@@ -91,10 +91,15 @@ def rounded(message: str) -> str:
     'a.csv: gain 1e+300 counts/deg, line 3'
     >>> rounded("run-20260101/x.csv: value 0.12345678901234567890")
     'run-20260101/x.csv: value 0.123457'
+    >>> rounded("--seed: must be between 0 and 9223372036854775807, got -1")  # exact
+    '--seed: must be between 0 and 9223372036854775807, got -1'
     """
     def shorter(match: re.Match[str]) -> str:
+        text = match.group(0)
+        if text.lstrip("-").isdigit() and len(text.lstrip("-")) <= 20:  # an int64 bound: exact
+            return text
         try:
-            return f"{float(match.group(0)):.6g}"
+            return f"{float(text):.6g}"
         except (ValueError, OverflowError):
             return match.group(0)[:12] + "..."
 

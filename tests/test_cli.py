@@ -97,6 +97,9 @@ def test_export_csv_and_parquet(tmp_path, capsys):
     expected = (3 / 65535 * np.arange(30000, 30010) - 1.5) / (1.5 * 606e-5)
     np.testing.assert_allclose(pq["AA.knee_deg"], expected)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv", "out.parquet", "rec.txt"]
+    # --device without -o: refused, it would pick nothing
+    code, _, err = run(["ingest", str(path), "--device", "AA"], capsys)
+    assert code == 2 and err.startswith("error: --device: picks the device to export")
     # a recording without a goniometer: --units deg converts nothing, and says so
     raw = tmp_path / "raw.txt"
     raw.write_bytes(path.read_bytes().replace(b'"GONIO"', b'"RAW"'))

@@ -25,7 +25,8 @@ log = logging.getLogger("gonioflow")
 @click.option("--allow-truncated", is_flag=True,
               help="Keep the complete rows when the last row is cut short.")
 @click.option("--device", "device_name",
-              help="Export only this device (needed when devices have different row counts).")
+              help="Export only this device (needed when devices have different row counts; "
+                   "with -o).")
 @click.option("--rate-hz", type=float,
               help="The recording's sampling rate, for a file that states none (a DataLOG "
                    "export); refused when the file states another.")
@@ -39,6 +40,9 @@ def ingest(file: Path, output: Path | None, as_json: bool, units: str,
     from gonioflow.ingest import read_recording
     from gonioflow.ingest.summary import format_summary, summarize
 
+    if device_name is not None and output is None:
+        raise InputError("--device", "picks the device to export: give -o OUT.csv too (the "
+                         "summary lists every device)")
     if output is not None:
         refuse_overwriting_input(output, file)
     rec = read_recording(file, allow_truncated=allow_truncated, rate_hz=rate_hz)

@@ -245,8 +245,7 @@ def _tracking(result, v, violations, fc, controller, plant) -> tuple[dict, str]:
         if fc is False or fc is None:
             exp = d.get("expected_friction_lag_s")
             friction = ("" if exp is None else  # a one-joint, one-posture estimate
-                        f", which alone would trail a moving reference by about {exp:.2f} s "
-                        "(the joint moving alone, at the mean pose)")
+                        f", which alone would trail a moving reference by about {exp:.2f} s")
             text = (lag + why + "; the paper's law does not compensate the joints' viscous "
                     f"friction (kfr){friction}: try --friction-compensation, or replay "
                     "the exercise slower (gonioflow reference --speed)")

@@ -100,10 +100,11 @@ def _matches(shown: str, line: str) -> bool:
     return line == shown
 
 
-@pytest.mark.parametrize("line, steps", EXAMPLES, ids=[f"README.md:{n}" for n, _ in EXAMPLES])
+RUN = [(n, steps) for n, steps in EXAMPLES if not any(a[0] in NOT_RUN for a, _ in steps)]
+
+
+@pytest.mark.parametrize("line, steps", RUN, ids=[f"README.md:{n}" for n, _ in RUN])
 def test_a_console_example_prints_what_the_readme_shows(line, steps, workspace, monkeypatch):
-    if any(argv[0] in NOT_RUN for argv, _ in steps):
-        pytest.skip(f"README.md:{line}: {steps[0][0][0]} over the whole design range (minutes)")
     needs = [a for argv, _ in steps for a in argv if a in ("sync_cable_light.txt",
                                                           "gon_angles.csv")]
     if needs and not (workspace / needs[0]).exists():

@@ -382,9 +382,12 @@ def _linked(target: Path, backup: Path) -> bool:
 def _cannot(exc: OSError, target: Path | None = None) -> str:
     """Why ``target`` cannot be written, in words: a file where a folder should be named."""
     if target is not None:
-        for parent in Path(target).absolute().parents:
-            if parent.exists():
-                if not parent.is_dir():
-                    return f"cannot be written: {parent} is a file, not a folder"
-                break
+        try:
+            for parent in Path(target).absolute().parents:
+                if parent.exists():
+                    if not parent.is_dir():
+                        return f"cannot be written: {parent} is a file, not a folder"
+                    break
+        except OSError:  # a folder that cannot be searched: the error as the system gave it
+            pass
     return f"cannot be written ({exc.strerror or exc})"

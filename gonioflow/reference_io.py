@@ -70,6 +70,9 @@ MAX_ABS_DQ_RAD_S = 100.0
 MAX_ABS_DDQ_RAD_S2 = 1e4
 #: A median time step this long or longer, s, is taken for time stamps in milliseconds.
 MILLISECOND_STEP_S = 1.0
+#: How far over a kinematic limit a reference read back may be (relative): its file's
+#: rounding (a CSV of 9 decimals puts a jerk 4e-6 over), not an edit (a 0.3 rad step is 10x).
+READ_BACK_RTOL = 1e-3
 #: How far a desired sample may lie outside the sidecar's range of motion (rounding), rad.
 ROM_TOLERANCE_RAD = 1e-6
 
@@ -591,7 +594,7 @@ def check_reference_kinematics(ref: Reference, *, source: str, sidecar_source: s
     >>> check_reference_kinematics(ref, source="r.csv", sidecar_source="r.json")
     Traceback (most recent call last):
     ...
-    gonioflow.errors.InputError: r.csv: q2's velocity reaches 10.5 rad/s, over the 1.5 rad/s \
+    gonioflow.errors.InputError: r.csv: q2's velocity is 9.529 rad/s there, over the 1.5 rad/s \
 its sidecar's limits allow: changed since gonioflow reference verified it? (build it again), \
 line 42
     """
@@ -610,7 +613,8 @@ line 42
         if not all(np.all(np.isfinite(v) & (v > 0)) for v in values.values()):
             raise InputError(sidecar_source, "limits.<joint>: every kinematic limit must be "
                              "finite and above 0")
-        report = verify_limits(ref.q_rad, dt_s=ref.dt_s, limits=KinematicLimits(**values))
+        report = verify_limits(ref.q_rad, dt_s=ref.dt_s, limits=KinematicLimits(**values),
+                               rtol=READ_BACK_RTOL)
         if not report["ok"]:
             words = {"velocity_rad_s": ("velocity", "rad/s", 1),
                      "acceleration_rad_s2": ("acceleration", "rad/s^2", 2),
@@ -622,19 +626,20 @@ line 42
                  k, key) for k in range(3) for key, r in report[f"q{k + 1}"].items()
                 if r["first_exceeded_s"] is not None)
             what, unit, _ = words[key]
-            r = report[f"q{k + 1}"][key]
-            raise InputError(source, f"q{k + 1}'s {what} reaches {r['max']:.3g} {unit}, over "
-                             f"the {r['limit']:g} {unit} its sidecar's limits allow: changed "
-                             "since gonioflow reference verified it? (build it again)",
+            limit = report[f"q{k + 1}"][key]["limit"]
+            here = abs(float(np.diff(ref.q_rad[:, k], order)[sample - order])) / ref.dt_s ** order
+            raise InputError(source, f"q{k + 1}'s {what} is {here:.4g} {unit} there, over the "
+                             f"{limit:g} {unit} its sidecar's limits allow: changed since "
+                             "gonioflow reference verified it? (build it again)",
                              f"line {sample + 2}" if csv else f"row {sample + 1}")
     phases = side.get("phases_s")
     if isinstance(phases, dict) and isinstance(phases.get("return"), list | tuple):
         end = float(phases["return"][1])
         last = float(ref.time_s[-1] - ref.time_s[0])
         if last < end - 0.5 * ref.dt_s:
-            raise InputError(source, f"its samples end at {last:.2f} s, before its return to "
-                             f"rest ends at {end:.2f} s (the sidecar's phases_s): cut short "
-                             "since gonioflow reference wrote it? (build it again)")
+            raise InputError(source, f"its samples last {last:.2f} s, short of the {end:.2f} s "
+                             "its sidecar's phases_s run to (the return to rest): cut since "
+                             "gonioflow reference wrote it? (build it again)")
 
 
 def parse_reference(csv_text: str, sidecar_json: str | None, *, source: str,
@@ -703,7 +708,7 @@ def parse_reference_file(content: bytes, suffix: str, sidecar_json: str | None, 
             raise InputError(sidecar_source, f"is not the sidecar {source} embeds: which one "
                              "holds? (write the reference again)")
     return _reference_of(frame, sidecar_json, source=source, sidecar_source=sidecar_source,
-                         dt_s=dt_s, csv=suffix == ".csv")
+                         dt_s=dt_s, csv=suffix.lower() == ".csv")
 
 
 def _without_written_ok(doc: object) -> object:

@@ -145,3 +145,11 @@ def test_a_wizard_without_answers_is_a_refusal_not_a_ctrl_c(session, tmp_path):
                     "answer (standard input ended): give --protocol P.toml, or run it in a "
                     "terminal")
     assert not out.exists()
+    # every answer but the last (save?): refused the same way, nothing saved
+    presses = json.loads((session / "calibration_truth.json").read_text())["presses"]
+    answers = [x for p in presses for x in (p["joint"], str(p["angle_deg"]))] + ["y"]
+    done = subprocess.run([sys.executable, "-m", "gonioflow.cli", "calibrate",
+                           str(session / "calibration.txt"), "-o", str(out)],
+                          input="\n".join(answers) + "\n", capture_output=True, text=True)
+    assert done.returncode == 2 and "Save the calibration" in done.stdout, done.stderr
+    assert done.stderr.strip().splitlines()[-1] == last and not out.exists()

@@ -187,19 +187,25 @@ def test_a_reference_edited_or_cut_since_it_was_verified_is_refused(ref_csv, tmp
     spiked = frame.copy()
     spiked.loc[row, "q2_rad"] += 0.3
     path = _copy(ref_csv, tmp_path, spiked.to_csv(index=False, float_format="%.17g"))
-    # independent: the fastest step into or out of the edited sample, from the file's numbers
+    # independent: the step into the edited sample, from the file's own numbers
     q2 = spiked["q2_rad"].to_numpy()
-    v = max(abs(q2[row] - q2[row - 1]), abs(q2[row + 1] - q2[row])) / 0.02
+    v = abs(q2[row] - q2[row - 1]) / 0.02
     for command in (["replay", str(path), "-o", str(out)],
                     ["fivebar", str(path), "-o", str(out / "f.csv")]):
         line = _refused(command, out, capsys)
-        assert f"q2's velocity reaches {v:.3g} rad/s, over the 1.5 rad/s" in line, line
+        assert f"q2's velocity is {v:.4g} rad/s there, over the 1.5 rad/s" in line, line
         assert line.endswith(f"(build it again), line {row + 2}"), line
     cut = _copy(ref_csv, tmp_path, frame.iloc[:200].to_csv(index=False, float_format="%.17g"))
     end = json.loads(ref_csv.with_suffix(".json").read_text())["phases_s"]["return"][1]
     line = _refused(["replay", str(cut), "-o", str(out)], out, capsys)
-    assert f"its samples end at {frame['time_s'][199]:.2f} s, before its return to rest ends " \
-           f"at {end:.2f} s" in line, line
+    assert f"its samples last {frame['time_s'][199]:.2f} s, short of the {end:.2f} s its " \
+           "sidecar's phases_s run to" in line, line
+    # a file written with fewer digits (9 decimals, as gonioflow once wrote it): its rounding
+    # puts a jerk a few parts per million over the limit, not an edit: read as before
+    rounded = _copy(ref_csv, tmp_path, frame.to_csv(index=False, float_format="%.9f"))
+    code, _, err = run(["replay", str(rounded), "-o", str(tmp_path / "r9"),
+                        "--friction-compensation"], capsys)
+    assert code == 0, err
     whole = _copy(ref_csv, tmp_path, ref_csv.read_text())
     code, _, err = run(["replay", str(whole), "-o", str(tmp_path / "ok"),
                         "--friction-compensation"], capsys)

@@ -222,3 +222,15 @@ def test_the_range_of_motion_advice_speaks_in_clinical_angles_given_the_backrest
     assert "range of motion 50.0..80.0 deg plus the 5 deg margin" in text
     assert f"(robot q2 {rom['worst_deg']:.1f} deg)" in text
     assert robot_to_anatomical_deg(0.0, rom["worst_deg"], 90.0, backrest_deg=165.0)[1] == worst
+
+
+def test_each_joints_clinical_angle_in_the_advice():
+    """The posture mapping written out by hand (docs/references.md): hip flexion = q1 + (180 -
+    backrest), knee flexion = -q2, ankle dorsiflexion = q3 - 90, for the three joints."""
+    from gonioflow.replay.verdict import _clinical_deg
+
+    assert _clinical_deg("hip", 10.0, 165.0) == pytest.approx(25.0)
+    assert _clinical_deg("hip", 10.0, 90.0) == pytest.approx(100.0)
+    assert _clinical_deg("knee", -100.0, 165.0) == pytest.approx(100.0)
+    assert _clinical_deg("ankle", 130.0, 165.0) == pytest.approx(40.0)
+    assert _clinical_deg("ankle", 36.0, 90.0) == pytest.approx(-54.0)

@@ -10,6 +10,7 @@ shows the fit and its quality, warns where it should, and asks before saving.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 from pathlib import Path
@@ -73,24 +74,20 @@ def calibrate(file: Path, protocol_path: Path | None, output: Path, save_protoco
     if protocol_path is not None:
         protocol = parse_protocol(read_input_text(protocol_path), source=str(protocol_path))
     if protocol_path is None or wizard:
-        try:
+        with _answers(file):
             protocol = _wizard(rec, window_s=window_s,
                                defaults=protocol if protocol_path is not None else None)
-        except click.exceptions.Abort:
-            if sys.stdin is not None and sys.stdin.isatty():
-                raise  # Ctrl-C at a question: aborted (exit 130)
-            # no terminal: the answers ran out (a script, stdin closed): a refusal, not a ^C
-            raise InputError(str(file), "the wizard's questions got no answer (standard input "
-                             "ended): give --protocol P.toml, or run it in a terminal") from None
     cal = calibrate_recording(rec, protocol, sha256=rec.sha256, window_s=window_s,
                               max_motion_deg=max_motion_deg)
     click.echo(format_fit(cal))
     for warning in cal.warnings:
         click.echo(f"warning: {warning}", err=True)
-    if (protocol_path is None or wizard) and not click.confirm(
-            f"Save the calibration to {output}?", default=True):
-        click.echo("calibration not saved")
-        return
+    if protocol_path is None or wizard:
+        with _answers(file):
+            save = click.confirm(f"Save the calibration to {output}?", default=True)
+        if not save:
+            click.echo("calibration not saved")
+            return
     from gonioflow.jsonio import dumps
 
     roots = [p.absolute().parent for p in (output, save_protocol) if p is not None]
@@ -128,6 +125,22 @@ def format_fit(cal) -> str:
             lines.append(f"         event {p.event} at t = {p.time_s:.3f} s: {p.angle_deg:g} deg "
                          f"<- {p.raw_counts:.1f} {u}")
     return "\n".join(lines)
+
+
+@contextlib.contextmanager
+def _answers(file: Path):
+    """Questions asked: without a terminal, answers that run out are a refusal, not a Ctrl-C.
+
+    click turns both an end of input and Ctrl-C into ``Abort``; on a terminal it stays an
+    abort (exit 130), otherwise (a script, standard input closed) it is refused (exit 2).
+    """
+    try:
+        yield
+    except click.exceptions.Abort:
+        if sys.stdin is not None and sys.stdin.isatty():
+            raise
+        raise InputError(str(file), "the wizard's questions got no answer (standard input "
+                         "ended): give --protocol P.toml, or run it in a terminal") from None
 
 
 def _wizard(rec, *, window_s: float, defaults=None):

@@ -150,7 +150,8 @@ def _settings(given: dict, *, subject: bool, mass_alone: bool = False) -> Replay
         if (height is None) != (mass is None) and not (mass_alone and height is None):
             raise InputError("--subject-height-m", "give both --subject-height-m and "
                              "--subject-mass-kg, or neither (Table 1's subject)")
-        if given.get("sex") is not None and height is None and not (mass_alone and mass):
+        if given.get("sex") is not None and height is None and not (
+                mass_alone and mass is not None):
             raise InputError("--sex", "applies to a subject: give --subject-height-m and "
                              "--subject-mass-kg too")
         if v["foot_link_m"] is not None:

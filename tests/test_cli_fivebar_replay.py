@@ -273,3 +273,23 @@ def test_the_devices_subject_is_its_mass_alone(heel_ref, tmp_path, capsys):
     code, _, err = run(["replay", str(heel_ref), "-o", str(tmp_path / "n"),
                         "--subject-mass-kg", "80"], capsys)
     assert code == 2 and "give both --subject-height-m and --subject-mass-kg" in err
+
+
+@pytest.mark.parametrize("suffix", [".parquet", ".mat"])
+def test_every_reference_format_replays_on_the_device(heel_ref, tmp_path, capsys, suffix):
+    """A reference written in another of gonioflow reference's formats replays on the five-bar
+    device to the same trace as its CSV (replay reads every format; it refused all but CSV)."""
+    from gonioflow.cli.files import read_reference
+    from gonioflow.reference_io import reference_bytes, sidecar_path
+
+    ref, _ = read_reference(heel_ref)
+    other = tmp_path / f"heel_ref{suffix}"
+    other.write_bytes(reference_bytes(ref, suffix))
+    sidecar_path(other).write_text(heel_ref.with_suffix(".json").read_text())
+    traces = []
+    for path, name in ((heel_ref, "csv"), (other, "other")):
+        code, _, err = run(["replay", str(path), "--device", "fivebar", "-o",
+                            str(tmp_path / name)], capsys)
+        assert code == 0, err
+        traces.append((tmp_path / name / "trace.csv").read_text())
+    assert traces[0] == traces[1]

@@ -395,9 +395,6 @@ def replay_fivebar_command(reference_csv: Path, out_dir: Path, settings: ReplayS
                          "as fast as possible")
     if settings.foot_link_m is not None:
         raise InputError("--foot-link-m", "is the Nukawa's foot: the five-bar device has none")
-    if reference_csv.suffix.lower() != ".csv":
-        raise InputError(src, "the reference must be a Reference CSV (REF.csv, as written by "
-                         "gonioflow reference)")
     refuse_file_as_folder(out_dir)
     side_path = sidecar_path(reference_csv)
     inputs = [reference_csv, side_path] + ([geometry_path] if geometry_path else [])

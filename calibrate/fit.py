@@ -89,16 +89,26 @@ def calibration_device(rec: Recording) -> Device:
     dev = rec.devices[0]
     if not dev.channels:
         raise InputError(rec.source, "the recording has no analog channels")
-    if rec.rescaled or not angle_channels(dev):
+    if rec.rescaled or not any(ch.units in ("counts", "deg") for ch in dev.channels):
         raise InputError(rec.source, "calibration needs raw ADC counts or degrees; this "
                          "recording holds rescaled or other engineering-unit values")
+    if not angle_channels(dev):
+        chans = ", ".join(f"{ch.label} ({ch.sensor or 'no sensor'})" for ch in dev.channels)
+        raise InputError(rec.source, f"has no goniometer channel (sensor GONIO, a channel in "
+                         f"degrees, or a RAW one) to calibrate; its channels: {chans}")
     return dev
+
+
+#: Sensor names that do not say what is plugged in: without a GONIO channel, such a
+#: channel may be a goniometer (a channel named for another sensor never is).
+GENERIC_SENSORS = ("RAW", "", "UNKNOWN", "CUSTOM")
 
 
 def angle_channels(device: Device) -> list[int]:
     """Columns that may carry a joint: GONIO channels (raw counts) and channels in degrees.
 
-    All raw-count channels when none is labelled GONIO.
+    Without either, the raw-count channels of a generic sensor (:data:`GENERIC_SENSORS`);
+    none of an ECG, EDA, EMG or any other named sensor.
 
     Examples
     --------
@@ -112,7 +122,9 @@ def angle_channels(device: Device) -> list[int]:
     """
     gonio = [k for k, ch in enumerate(device.channels)
              if ch.units == "deg" or (ch.units == "counts" and ch.sensor.upper() == "GONIO")]
-    return gonio or [k for k, ch in enumerate(device.channels) if ch.units == "counts"]
+    # else a sensor that does not say what it is (RAW, none): never an ECG, EDA, EMG, ...
+    return gonio or [k for k, ch in enumerate(device.channels) if ch.units == "counts"
+                     and ch.sensor.strip().upper() in GENERIC_SENSORS]
 
 
 def event_times(rec: Recording, device: Device) -> list[float]:

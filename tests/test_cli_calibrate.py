@@ -153,3 +153,23 @@ def test_a_wizard_without_answers_is_a_refusal_not_a_ctrl_c(session, tmp_path):
                           input="\n".join(answers) + "\n", capture_output=True, text=True)
     assert done.returncode == 2 and "Save the calibration" in done.stdout, done.stderr
     assert done.stderr.strip().splitlines()[-1] == last and not out.exists()
+
+
+def test_a_recording_without_a_goniometer_is_refused_naming_its_sensors(tmp_path, capsys):
+    """An ECG (a named sensor that is not a goniometer) is never taken for a joint: refused
+    with its channels and sensors, whatever the protocol says (it fitted 'degrees' before)."""
+    from helpers import opensignals_text, plux_header
+
+    head = {"AA": plux_header("AA", labels=("CH1",), sensor="ECG")}
+    rows = [[i, int(i % 1000 < 5), 30000 + (i % 7)] for i in range(8000)]
+    path = tmp_path / "ecg.txt"
+    path.write_bytes(opensignals_text(head, rows))
+    protocol = tmp_path / "p.toml"
+    protocol.write_text('[[event]]\njoint = "knee"\nangle_deg = 0\ntime_s = 1.0\n'
+                        '[[event]]\njoint = "knee"\nangle_deg = 60\ntime_s = 5.0\n')
+    code, _, err = run(["calibrate", str(path), "--protocol", str(protocol), "-o",
+                        str(tmp_path / "c.json")], capsys)
+    assert code == 2 and err == (f"error: {path}: has no goniometer channel (sensor GONIO, a "
+                                 "channel in degrees, or a RAW one) to calibrate; its "
+                                 "channels: CH1 (ECG)\n")
+    assert not (tmp_path / "c.json").exists()

@@ -273,6 +273,10 @@ def test_the_devices_subject_is_its_mass_alone(heel_ref, tmp_path, capsys):
     code, _, err = run(["replay", str(heel_ref), "-o", str(tmp_path / "n"),
                         "--subject-mass-kg", "80"], capsys)
     assert code == 2 and "give both --subject-height-m and --subject-mass-kg" in err
+    code, _, err = run(["replay", str(heel_ref), "--device", "fivebar", "-o",
+                        str(tmp_path / "h"), "--subject-height-m", "1.7"], capsys)
+    assert code == 2 and err.startswith("error: --subject-height-m: is not used by the "
+                                        "five-bar device") and "--subject-mass-kg alone" in err
 
 
 @pytest.mark.parametrize("suffix", [".parquet", ".mat"])

@@ -147,6 +147,10 @@ def _settings(given: dict, *, subject: bool, mass_alone: bool = False) -> Replay
                              f"{MAX_MODEL_MASS_ERROR:g}, got {v['model_mass_error']:g}")
     height, mass = given.get("subject_height_m"), given.get("subject_mass_kg")
     if subject:
+        if mass_alone and height is not None and mass is None:
+            raise InputError("--subject-height-m", "is not used by the five-bar device (the "
+                             "geometry's [subject] sets the thigh and leg): give "
+                             "--subject-mass-kg alone")
         if (height is None) != (mass is None) and not (mass_alone and height is None):
             raise InputError("--subject-height-m", "give both --subject-height-m and "
                              "--subject-mass-kg, or neither (Table 1's subject)")

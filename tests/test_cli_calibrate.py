@@ -173,3 +173,34 @@ def test_a_recording_without_a_goniometer_is_refused_naming_its_sensors(tmp_path
                                  "channel in degrees, or a RAW one) to calibrate; its "
                                  "channels: CH1 (ECG)\n")
     assert not (tmp_path / "c.json").exists()
+
+
+def test_ctrl_c_at_a_question_with_piped_answers_is_an_abort(session, tmp_path):
+    """A real SIGINT while the wizard waits on a pipe that is still open: exit 130 'aborted'
+    (the end of the answers is a refusal, exit 2; an interrupt is not)."""
+    import os
+    import select
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "c.json"
+    proc = subprocess.Popen([sys.executable, "-m", "gonioflow.cli", "calibrate",
+                             str(session / "calibration.txt"), "-o", str(out)],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    seen = b""
+    try:
+        while b"joint" not in seen.split(b"\n")[-1]:  # its first question, waiting on stdin
+            ready, _, _ = select.select([proc.stdout], [], [], 60)  # a hang guard only
+            assert ready, seen
+            chunk = os.read(proc.stdout.fileno(), 4096)
+            assert chunk, seen
+            seen += chunk
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert err.decode().strip().splitlines()[-1] == "error: aborted" and not out.exists()

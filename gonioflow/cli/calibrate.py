@@ -136,8 +136,11 @@ def _answers(file: Path):
     """
     try:
         yield
-    except click.exceptions.Abort:
-        if sys.stdin is not None and sys.stdin.isatty():
+    except click.exceptions.Abort as exc:
+        # click raises Abort "from None" out of a KeyboardInterrupt or an EOFError: the one it
+        # came from is still its __context__
+        if isinstance(exc.__context__, KeyboardInterrupt) or (
+                sys.stdin is not None and sys.stdin.isatty()):
             raise
         raise InputError(str(file), "the wizard's questions got no answer (standard input "
                          "ended): give --protocol P.toml, or run it in a terminal") from None

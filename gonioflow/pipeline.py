@@ -346,25 +346,12 @@ def _subject_refusal(text: str) -> InputError:
     --------
     >>> str(_subject_refusal("mass_kg must be finite and > 0 kg, got 0"))
     '--subject-mass-kg: must be finite and > 0 kg, got 0'
-    >>> str(_subject_refusal("height_m = 0.4, mass_kg = 70 is not a person (at least 0.5 m "
-    ...                      "and 10 kg)"))
-    '--subject-height-m: 0.4 m and 70 kg is not a person (at least 0.5 m and 10 kg)'
-    >>> str(_subject_refusal("height_m = 1.7, mass_kg = 5 is not a person (at least 0.5 m and "
-    ...                      "10 kg)"))
-    '--subject-mass-kg: 1.7 m and 5 kg is not a person (at least 0.5 m and 10 kg)'
-    >>> str(_subject_refusal("mass_kg = 1000 is not a person's mass in kilograms"))
-    "--subject-mass-kg: 1000 is not a person's mass in kilograms"
+    >>> str(_subject_refusal("mass_kg = 5 is not a person's mass in kilograms (10 to 500 kg)"))
+    "--subject-mass-kg: 5 is not a person's mass in kilograms (10 to 500 kg)"
     """
     import re
 
-    both = re.match(r"height_m = (\S+), mass_kg = (\S+) (.*)", text)
-    if both:  # named by the value that is out: the mass when the height is a person's
-        from gonioflow.sim.model import PLAUSIBLE_MIN_HEIGHT_M
-
-        short = float(both[1]) < PLAUSIBLE_MIN_HEIGHT_M
-        return InputError(SUBJECT_OPTIONS["height_m" if short else "mass_kg"],
-                          f"{both[1]} m and {both[2]} kg {both[3]}")
-    one = re.match(r"(\w+)(?: = | )(.*)", text)
+    one = re.match(r"(\w+)(?: = | )(.*)", text)  # "<parameter> = <value> ..." or "<p> must"
     if one and one[1] in SUBJECT_OPTIONS:
         return InputError(SUBJECT_OPTIONS[one[1]], one[2])
     return InputError(SUBJECT_OPTIONS["height_m"], text)

@@ -90,6 +90,33 @@ PLAUSIBLE_MAX_HEIGHT_M = 3.0
 PLAUSIBLE_MAX_MASS_KG = 500.0
 
 
+def subject_problem(*, height_m: float | None = None,
+                    mass_kg: float | None = None) -> tuple[str, str] | None:
+    """What makes a height (m) or a body mass (kg) not a person's, or None.
+
+    Returns ``(parameter, words)``: ``"height_m"`` or ``"mass_kg"``, and the value and why
+    (outside :data:`PLAUSIBLE_MIN_HEIGHT_M`-:data:`PLAUSIBLE_MAX_HEIGHT_M` m or
+    :data:`PLAUSIBLE_MIN_MASS_KG`-:data:`PLAUSIBLE_MAX_MASS_KG` kg: a unit slip, say cm).
+
+    Examples
+    --------
+    >>> subject_problem(height_m=1.7, mass_kg=70.0) is None
+    True
+    >>> subject_problem(height_m=170.0)
+    ('height_m', "170 is not a person's height in metres (0.5 to 3 m; centimetres? 1.70 m is 1.7)")
+    >>> subject_problem(mass_kg=5.0)[1]
+    "5 is not a person's mass in kilograms (10 to 500 kg)"
+    """
+    if height_m is not None and not PLAUSIBLE_MIN_HEIGHT_M <= height_m < PLAUSIBLE_MAX_HEIGHT_M:
+        return "height_m", (f"{height_m:g} is not a person's height in metres "
+                            f"({PLAUSIBLE_MIN_HEIGHT_M:g} to {PLAUSIBLE_MAX_HEIGHT_M:g} m; "
+                            "centimetres? 1.70 m is 1.7)")
+    if mass_kg is not None and not PLAUSIBLE_MIN_MASS_KG <= mass_kg < PLAUSIBLE_MAX_MASS_KG:
+        return "mass_kg", (f"{mass_kg:g} is not a person's mass in kilograms "
+                           f"({PLAUSIBLE_MIN_MASS_KG:g} to {PLAUSIBLE_MAX_MASS_KG:g} kg)")
+    return None
+
+
 def _triple(value, name: str) -> tuple[float, float, float]:
     """Three finite-or-infinite floats, or a refusal naming the parameter."""
     try:
@@ -370,15 +397,9 @@ class NukawaModel:
             raise SimInputError(f"sex must be one of male, female, average, got {sex!r}")
         height = _positive(height_m, "height_m", "m")
         mass = _positive(mass_kg, "mass_kg", "kg")
-        if height < PLAUSIBLE_MIN_HEIGHT_M or mass < PLAUSIBLE_MIN_MASS_KG:
-            raise SimInputError(f"height_m = {height:g}, mass_kg = {mass:g} is not a person "
-                                f"(at least {PLAUSIBLE_MIN_HEIGHT_M:g} m and "
-                                f"{PLAUSIBLE_MIN_MASS_KG:g} kg)")
-        if height >= PLAUSIBLE_MAX_HEIGHT_M:
-            raise SimInputError(f"height_m = {height:g} is not a person's height in metres "
-                                "(centimetres? 1.70 m is 1.7)")
-        if mass >= PLAUSIBLE_MAX_MASS_KG:
-            raise SimInputError(f"mass_kg = {mass:g} is not a person's mass in kilograms")
+        problem = subject_problem(height_m=height, mass_kg=mass)
+        if problem is not None:
+            raise SimInputError(f"{problem[0]} = {problem[1]}")
         lo, hi = DESIGN_HEIGHT_RANGE_M
         if not lo <= height <= hi:
             warnings.warn(f"height {height:g} m is outside 1.44-1.85 m, the range the Nukawa "

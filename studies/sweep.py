@@ -64,14 +64,11 @@ from gonioflow.sim.model import (
     DESIGN_MAX_MASS_KG,
     FOOT_LINK_TABLE3,
     MAX_MODEL_MASS_ERROR,
-    PLAUSIBLE_MAX_HEIGHT_M,
-    PLAUSIBLE_MAX_MASS_KG,
-    PLAUSIBLE_MIN_HEIGHT_M,
-    PLAUSIBLE_MIN_MASS_KG,
     TABLE1_KP,
     TABLE1_TD_S,
     TABLE1_TORQUE_LIMITS_NM,
     NukawaModel,
+    subject_problem,
 )
 from gonioflow.studies.batch_loop import replay_many
 from gonioflow.trajectories.reference import Reference
@@ -188,19 +185,12 @@ class SweepAxes:
                 raise SweepError(f"model_mass_error is a fraction (0.2 for 20 %), at most "
                                  f"{MAX_MODEL_MASS_ERROR:g}, got {max(values):g}")
             # a subject the plant model would refuse for every case: refused here, at once
-            if name == "heights_m" and not all(
-                    PLAUSIBLE_MIN_HEIGHT_M <= v < PLAUSIBLE_MAX_HEIGHT_M for v in values):
-                bad = next(v for v in values
-                           if not PLAUSIBLE_MIN_HEIGHT_M <= v < PLAUSIBLE_MAX_HEIGHT_M)
-                raise SweepError(f"heights_m: {bad:g} is not a person's height in metres "
-                                 f"({PLAUSIBLE_MIN_HEIGHT_M:g} to {PLAUSIBLE_MAX_HEIGHT_M:g} m;"
-                                 " centimetres? 1.70 m is 1.7)")
-            if name == "masses_kg" and not all(
-                    PLAUSIBLE_MIN_MASS_KG <= v < PLAUSIBLE_MAX_MASS_KG for v in values):
-                bad = next(v for v in values
-                           if not PLAUSIBLE_MIN_MASS_KG <= v < PLAUSIBLE_MAX_MASS_KG)
-                raise SweepError(f"masses_kg: {bad:g} is not a person's mass in kilograms "
-                                 f"({PLAUSIBLE_MIN_MASS_KG:g} to {PLAUSIBLE_MAX_MASS_KG:g} kg)")
+            if name in ("heights_m", "masses_kg"):
+                key = "height_m" if name == "heights_m" else "mass_kg"
+                for v in values:
+                    problem = subject_problem(**{key: v})
+                    if problem is not None:
+                        raise SweepError(f"{name}: {problem[1]}")
             object.__setattr__(self, name, values)
         sexes = tuple(str(s).lower() for s in self.sexes)
         if not sexes or any(s not in SEXES for s in sexes) or len(set(sexes)) != len(sexes):

@@ -67,18 +67,16 @@ def load_device(path: Path | None, *, thigh_m: float | None = None, leg_m: float
     from gonioflow.cli.files import load_geometry
     from gonioflow.sim.errors import SimInputError
     from gonioflow.sim.fivebar_model import FiveBarModel, dynamics_from_dict
-    from gonioflow.sim.model import PLAUSIBLE_MAX_MASS_KG, PLAUSIBLE_MIN_MASS_KG
+    from gonioflow.sim.model import subject_problem
 
     for option, value in (("--thigh-m", thigh_m), ("--leg-m", leg_m),
                           ("--subject-mass-kg", subject_mass_kg)):
         if value is not None and not (math.isfinite(value) and value > 0):
             unit = "kg" if option == "--subject-mass-kg" else "m"
             raise InputError(option, f"must be finite and above 0 {unit}, not {value}")
-    if subject_mass_kg is not None and not (
-            PLAUSIBLE_MIN_MASS_KG <= subject_mass_kg < PLAUSIBLE_MAX_MASS_KG):
-        raise InputError("--subject-mass-kg", f"{subject_mass_kg:g} is not a person's mass in "
-                         f"kilograms ({PLAUSIBLE_MIN_MASS_KG:g} to {PLAUSIBLE_MAX_MASS_KG:g} kg, "
-                         "as for the Nukawa plant)")
+    problem = subject_problem(mass_kg=subject_mass_kg)
+    if problem is not None:  # the Nukawa plant's bounds
+        raise InputError("--subject-mass-kg", problem[1])
     geometry = load_geometry(path).with_subject(thigh_m=thigh_m, leg_m=leg_m)
     source = _geometry_source(path)
     mass = DEFAULT_SUBJECT_MASS_KG if subject_mass_kg is None else subject_mass_kg

@@ -19,6 +19,9 @@ ANGLE_COLUMNS = {
     "ankle": "ankle_dorsiflexion_deg",
 }
 
+#: The clinical angle of each joint in words, as reports and advice name it ("knee flexion").
+CLINICAL_NAMES = {j: c.removesuffix("_deg").replace("_", " ") for j, c in ANGLE_COLUMNS.items()}
+
 #: The Angles CSV column of a joint's twin-axis second axis (hip abduction, knee varus, ankle
 #: inversion as the sensor reads them, crosstalk included), where it is calibrated.
 SECOND_AXIS_COLUMNS = {joint: f"{joint}_second_axis_deg" for joint in JOINTS}

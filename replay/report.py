@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gonioflow.joints import ANGLE_COLUMNS, JOINTS
+from gonioflow.joints import ANGLE_COLUMNS, CLINICAL_NAMES, JOINTS
 from gonioflow.pages import banner, details, figure, flatten, fmt, heading, label, page, table
 from gonioflow.plotting import (
     axes_title,
@@ -54,8 +54,6 @@ OVERLAY_PLOT = "overlay"  # clinical angles over motor torques: the report's fir
 THUMBNAIL_PLOT = "thumbnail"  # the exercise's main joint, small: the demo index's picture
 #: The detail plots of :func:`plot_pngs`, in robot joint coordinates, in the report's order.
 DETAIL_PLOTS = ("angles", "error", "torque", "velocity")
-#: Clinical names of the joints' angles, as the report's figure and table label them.
-CLINICAL_NAMES = {"hip": "hip flexion", "knee": "knee flexion", "ankle": "ankle dorsiflexion"}
 #: The repetition joints' names (the Angles CSV's columns without ``_deg``).
 REPETITION_JOINTS = {j: ANGLE_COLUMNS[j].removesuffix("_deg") for j in JOINTS}
 

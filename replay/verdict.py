@@ -62,7 +62,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gonioflow.joints import JOINTS
+from gonioflow.joints import CLINICAL_NAMES, JOINTS
 
 if TYPE_CHECKING:
     from gonioflow.replay.loop import ReplayResult
@@ -286,11 +286,6 @@ def _saturation(result, v, violations, demand) -> tuple[dict, str]:
                "replay it slower (gonioflow reference --speed) or check the subject's mass")
 
 
-#: The clinical angle of each robot joint, as the range-of-motion advice names it.
-CLINICAL_ANGLES = {"hip": "hip flexion", "knee": "knee flexion",
-                   "ankle": "ankle dorsiflexion"}
-
-
 def _clinical_deg(joint: str, robot_deg: float, backrest_deg: float) -> float:
     """One robot joint angle (deg) as its clinical angle (the posture mapping)."""
     from gonioflow.trajectories.posture import robot_to_anatomical_deg
@@ -320,7 +315,7 @@ def _rom(result, v, violations, supervisor, backrest_deg=None) -> tuple[dict, st
     else:  # clinical angles (the knee's sign flips: the robot's min is flexion's max)
         worst = _clinical_deg(v.joint, far.worst, backrest_deg)
         a, b = sorted(_clinical_deg(v.joint, x, backrest_deg) for x in (lo_d, hi_d))
-        what = (f"the {CLINICAL_ANGLES[v.joint]} reaches {worst:.1f} deg, "
+        what = (f"the {CLINICAL_NAMES[v.joint]} reaches {worst:.1f} deg, "
                 f"{d['excess_deg']:.1f} deg past its range of motion {a:.1f}..{b:.1f} deg plus "
                 f"the {supervisor.rom_margin_deg:g} deg margin (robot {q} {far.worst:.1f} deg), "
                 f"first at t = {vs[0].start_s:.2f} s")

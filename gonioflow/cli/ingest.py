@@ -82,7 +82,7 @@ def export_samples(rec: object, output: Path, *, units: str) -> None:
         frame = rec.to_dataframe(values=units)
     except ValueError as exc:
         raise InputError(rec.source, f"{exc} (--device NAME)") from None
-    if units == "deg" and not any(c.sensor == "GONIO" for d in rec.devices for c in d.channels):
+    if units == "deg" and not any(str(c).endswith("_deg") for c in frame.columns):
         click.echo(f"note: {rec.source} has no GONIO channel: --units deg converts none, the "
                    "samples are exported as recorded", err=True)
     if suffix == ".parquet":

@@ -265,11 +265,9 @@ UNIT_SUFFIXES = (
 
 #: Labels of settings and provenance keys that the words and the unit would not give.
 KEY_LABELS = {
-    "kp_per_s2": "Kp (1/s²)", "td_s": "Td (s)", "kd_per_s": "Kd (1/s)", "ts_s": "Ts (s)",
-    "sha256": "SHA-256", "model_mass_error": "Model mass error (fraction)",
-    "friction_compensation": "Friction compensation", "substeps_per_tick": "Substeps per tick",
-    "rom_k_sd": "ROM tightened by (SD)", "gonioflow_version": "gonioflow version",
-    "kp": "Kp (1/s²)", "g_m_s2": "g (m/s²)", "kfr_nms_per_rad": "Kfr (N m s/rad)",
+    "model_mass_error": "Model mass error (fraction)", "rom_k_sd": "ROM tightened by (SD)",
+    "gonioflow_version": "gonioflow version", "kp": "Kp (1/s²)", "g_m_s2": "g (m/s²)",
+    "kfr_nms_per_rad": "Kfr (N m s/rad)",
 }
 
 
